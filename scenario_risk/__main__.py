@@ -1,0 +1,3 @@
+from scenario_risk.cli import main
+
+raise SystemExit(main())

@@ -1,0 +1,1 @@
+"""Sub-commands of `scenario-risk`, one module each (see `scenario_risk.cli`)."""
