@@ -34,8 +34,9 @@ _register()
 def __getattr__(name: str):
     # Imported on first use: the compiled kernel is only loaded by those who simulate.
     if name == "rollout":
-        from envs.rollout import rollout
+        from envs.batch_rollout import rollout
 
+        globals()["rollout"] = rollout
         return rollout
     if name == "fsm":
         import envs.fsm as fsm
