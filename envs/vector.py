@@ -1,0 +1,121 @@
+"""A native Gymnasium vector env of the cut-in: n runs stepped at once by the compiled kernel.
+
+Same observations, actions and outcomes as `CutInEnv`, row by row. Finished runs stay frozen (no autoreset)
+until they are reset, with `options={"params": X}` for all of them or `options={"reset_mask": m, "params": X}`
+for some.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from gymnasium import spaces
+from gymnasium.vector import AutoresetMode, VectorEnv
+from gymnasium.vector.utils import batch_space
+
+from envs.cut_in import ACCEL_BOUND, RANDOM_PARAMS_HIGH, RANDOM_PARAMS_LOW
+from envs.kernel import COLLIDED, DONE, IMPACT, MIN_TTC, new_state, reset_batch, step_batch
+from envs.observation import OBS_DIM
+from envs.params import validate
+
+
+class CutInVectorEnv(VectorEnv):
+    """n cut-in runs; `info` always holds (n,) arrays `collision`, `min_ttc` [s], `impact_speed` [m/s], `done`.
+
+    `terminated`/`truncated` stay True for a finished run until it is reset, so `while not (term | trunc).all()`
+    steps a batch to its end. early_termination: as in CutInEnv (valid for the FSM; False for other controllers).
+    """
+
+    metadata = {"autoreset_mode": AutoresetMode.DISABLED, "render_modes": []}
+
+    def __init__(self, num_envs: int = 1, early_termination: bool = True, render_mode: str | None = None) -> None:
+        if int(num_envs) < 1:
+            raise ValueError(f"num_envs must be >= 1, got {num_envs}")
+        if render_mode is not None:
+            raise ValueError("the vector env does not render; use gymnasium.make('scenario_risk/CutIn-v0')")
+        self.num_envs = int(num_envs)
+        self.early_termination = bool(early_termination)
+        self.render_mode = None
+        self.single_observation_space = spaces.Box(-np.inf, np.inf, shape=(OBS_DIM,), dtype=np.float64)
+        self.single_action_space = spaces.Box(-ACCEL_BOUND, ACCEL_BOUND, shape=(1,), dtype=np.float64)
+        self.observation_space = batch_space(self.single_observation_space, self.num_envs)
+        self.action_space = batch_space(self.single_action_space, self.num_envs)
+        self._state = new_state(self.num_envs)
+        self._params = np.full((self.num_envs, 4), np.nan)
+        self._obs = np.zeros((self.num_envs, OBS_DIM))
+        self._terminated = np.zeros(self.num_envs, dtype=bool)
+        self._truncated = np.zeros(self.num_envs, dtype=bool)
+        self._step_term = np.zeros(self.num_envs, dtype=bool)
+        self._step_trunc = np.zeros(self.num_envs, dtype=bool)
+
+    def reset(self, *, seed: int | None = None, options: dict | None = None):
+        super().reset(seed=seed)
+        options = dict(options or {})
+        mask = np.ones(self.num_envs, dtype=bool)
+        if "reset_mask" in options:
+            mask = np.asarray(options.pop("reset_mask"), dtype=bool)
+            if mask.shape != (self.num_envs,):
+                raise ValueError(f"reset_mask must have shape ({self.num_envs},), got {mask.shape}")
+        params = options.pop("params", None)
+        if options:
+            raise ValueError(f"unknown reset options {sorted(options)}; known: params, reset_mask")
+        if params is None:
+            params = self.np_random.uniform(RANDOM_PARAMS_LOW, RANDOM_PARAMS_HIGH, size=(self.num_envs, 4))
+        else:
+            params = validate(params)
+            if params.shape[0] == 1:
+                params = np.repeat(params, self.num_envs, axis=0)
+            if params.shape[0] not in (self.num_envs, int(mask.sum())):
+                raise ValueError(f"params must have {self.num_envs} rows (or one per reset env), got {params.shape[0]}")
+            if params.shape[0] != self.num_envs:  # one row per reset env, in order
+                full = self._params.copy()
+                full[mask] = params
+                params = full
+        self._params[mask] = params[mask]
+        reset_batch(self._state, self._params, mask, self._obs)
+        self._terminated[mask] = False
+        self._truncated[mask] = False
+        return self._obs.copy(), self._info()
+
+    def step(self, actions):
+        actions = np.asarray(actions, dtype=np.float64).reshape(self.num_envs, -1)
+        if actions.shape[1] != 1:
+            raise ValueError(f"actions must have shape ({self.num_envs}, 1), got {np.shape(actions)}")
+        accel = np.ascontiguousarray(actions[:, 0])
+        if not np.isfinite(accel).all():
+            raise ValueError("actions must be finite ego accelerations [m/s^2]")
+        step_batch(self._state, accel, self.early_termination, self._obs, self._step_term, self._step_trunc)
+        rewards = np.where(self._step_term & (self._state[:, COLLIDED] != 0.0), -1.0, 0.0)
+        self._terminated |= self._step_term
+        self._truncated |= self._step_trunc
+        return self._obs.copy(), rewards, self._terminated.copy(), self._truncated.copy(), self._info()
+
+    def _info(self) -> dict:
+        s = self._state
+        return {
+            "collision": s[:, COLLIDED] != 0.0,
+            "min_ttc": s[:, MIN_TTC].copy(),
+            "impact_speed": s[:, IMPACT].copy(),
+            "done": s[:, DONE] != 0.0,
+            "params": self._params.copy(),
+        }
+
+
+def run_policy(X: np.ndarray, policy, early_termination: bool | None = None) -> dict[str, np.ndarray]:
+    """Step the vector env with a batched policy until every run of X (n, 4) has ended; (n,) outcomes.
+
+    early_termination defaults to True for the FSM only: another controller may speed up after the point where
+    the FSM's outcome is settled.
+    """
+    from envs.fsm import FSM
+
+    if early_termination is None:
+        early_termination = isinstance(policy, FSM)
+    venv = CutInVectorEnv(num_envs=len(X), early_termination=early_termination)
+    obs, info = venv.reset(options={"params": X})
+    if hasattr(policy, "reset"):
+        policy.reset(len(X))
+    done = np.zeros(len(X), dtype=bool)
+    while not done.all():
+        obs, _, terminated, truncated, info = venv.step(policy.act(obs))
+        done = terminated | truncated
+    return {"collision": info["collision"], "min_ttc": info["min_ttc"], "impact_speed": info["impact_speed"]}
