@@ -1,0 +1,536 @@
+"""The Assessor: drives a batched simulator over draws of an exposure density and estimates P(collision).
+
+    assessor = Assessor()                       # the cut-in env with the FSM, batched through envs.rollout
+    est = assessor.estimate(density, method="adaptive", n_mc=10_000, n_critical=200, n_is=10_000, seed=0)
+    est.probability, est.std_error, est.ci
+
+Methods (the math is in `scenario_risk.sampling`):
+
+- "paper": the study's procedure (estimation.md): crude MC from p truncated to the valid set, the N_C most
+  critical runs (collisions by impact speed, then smallest min TTC), a KDE on them as importance density q, one
+  importance-sampling stage of N_IS runs, corrected for the two truncations.
+- "adaptive" (default): the same budget N_MC + N_IS, spent in cross-entropy-style stages. After the crude MC,
+  each stage fits a KDE on the N_C most critical runs found so far and draws a small batch from the defensive
+  mixture  q = a_k KDE + a_w KDE(wider bandwidth) + a_p p  (the p share bounds every weight by 1 / a_p, the wide
+  KDE reaches a little beyond the critical runs). Once N_C collisions are known, the importance density is fitted
+  on N_C collisions drawn with probability proportional to their weight p / q_mix (q_mix: the deterministic
+  mixture of all densities drawn from so far), which approximates p restricted to the failure set, and the rest
+  of the budget is one final importance-sampling stage; only that stage enters the estimate (an unbiased one,
+  as its q is fixed before its draws). Diagnostics (collisions, Pareto k-hat of the weighted outcomes) decide
+  whether the interval is marked reliable.
+"""
+
+from __future__ import annotations
+
+import math
+import warnings
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+import pandas as pd
+from scipy import special
+
+from scenario_risk import sampling
+from scenario_risk.sampling import Density, Estimate, Mixture
+
+METHODS = ("adaptive", "paper")
+OUTCOMES = ("collision", "min_ttc", "impact_speed")
+
+# k-hat above this: the weights' tail is too heavy for the normal interval (Vehtari et al. 2024).
+KHAT_LIMIT = 0.7
+# Fewer collisions than this in the IS stage: the standard error itself is too noisy to trust.
+MIN_COLLISIONS = 20
+
+
+class RiskWarning(UserWarning):
+    """An estimate whose interval should not be trusted as it is (no collision, heavy-tailed weights)."""
+
+
+# ---------------------------------------------------------------------------------------------------------------
+# Configuration
+
+
+def _check_count(name: str, value: Any) -> None:
+    if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value <= 0:
+        raise ValueError(f"{name} must be a positive integer, got {value!r}")
+
+
+@dataclass(frozen=True)
+class ImportanceSampling:
+    """Simulation budget of one estimate."""
+
+    n_mc: int = 10_000  # crude Monte Carlo runs
+    n_critical: int = 200  # most critical runs that shape the importance density
+    n_is: int = 10_000  # importance-sampling runs (adaptive: all stages after the crude MC together)
+
+    def __post_init__(self) -> None:
+        for name in ("n_mc", "n_critical", "n_is"):
+            _check_count(name, getattr(self, name))
+        if self.n_critical < 2:
+            raise ValueError(f"n_critical must be at least 2 (a KDE needs two points), got {self.n_critical}")
+        if self.n_critical > self.n_mc:
+            raise ValueError(f"n_critical ({self.n_critical}) must not exceed n_mc ({self.n_mc})")
+
+
+@dataclass(frozen=True)
+class Adaptive:
+    """Options of the adaptive (staged, defensive) importance sampling."""
+
+    stage_fraction: float = 0.1  # each adaptation stage draws this fraction of n_is
+    max_stages: int = 5  # adaptation stages at most; the final stage keeps the rest (>= half of n_is)
+    kde_share: float = 0.8  # mixture weight of the KDE on the critical runs
+    wide_share: float = 0.15  # ... of the same KDE with an inflated bandwidth
+    wide_factor: float = 2.0  # bandwidth inflation of the wide component
+    p_share: float = 0.05  # ... of the exposure density itself (bounds every weight by 1 / p_share)
+
+    def __post_init__(self) -> None:
+        if not 0 < self.stage_fraction <= 0.5 / max(self.max_stages, 1):
+            raise ValueError("stage_fraction * max_stages must not exceed 0.5 (the final stage keeps half)")
+        if self.max_stages < 0:
+            raise ValueError(f"max_stages must be >= 0, got {self.max_stages}")
+        shares = (self.kde_share, self.wide_share, self.p_share)
+        if min(shares) < 0 or not math.isclose(sum(shares), 1.0) or self.kde_share == 0:
+            raise ValueError(f"mixture shares must be >= 0 with a positive KDE share and sum to 1, got {shares}")
+        if self.wide_factor < 1:
+            raise ValueError(f"wide_factor must be >= 1, got {self.wide_factor}")
+
+
+# ---------------------------------------------------------------------------------------------------------------
+# Result
+
+
+@dataclass(frozen=True, eq=False)
+class RiskEstimate:
+    """P(collision) under the exposure density, with its uncertainty and diagnostics.
+
+    probability, std_error (simulation), ci (95 %), ess (effective number of collisions in the IS stage),
+    pareto_k (k-hat of the weighted outcomes; > 0.7: heavy-tailed), reliable (False: do not trust the interval),
+    collisions_mc / collisions_is, the crude-MC estimate, bootstrap (P under B refits of the density, or None),
+    runs (every simulated run: stage, parameters, outcomes, log-densities, weight).
+    """
+
+    probability: float
+    std_error: float
+    ci: tuple[float, float]
+    method: str
+    n_mc: int
+    n_critical: int
+    n_is: int  # runs in the IS stage that gives the estimate
+    n_simulations: int  # all runs, adaptation stages included
+    tries_mc: int
+    tries_is: int
+    collisions_mc: int
+    collisions_is: int
+    ess: float
+    pareto_k: float
+    reliable: bool
+    crude: Estimate
+    seed: int | None
+    warnings: tuple[str, ...] = ()
+    stages: tuple[dict, ...] = ()
+    bootstrap: np.ndarray | None = None
+    runs: pd.DataFrame = field(default_factory=pd.DataFrame, repr=False)
+
+    @property
+    def ci_low(self) -> float:
+        return self.ci[0]
+
+    @property
+    def ci_high(self) -> float:
+        return self.ci[1]
+
+    @property
+    def bootstrap_std(self) -> float | None:
+        """Spread of P over the density refits (data uncertainty), or None without bootstrap."""
+        if self.bootstrap is None or len(self.bootstrap) < 2:
+            return None
+        return float(np.std(self.bootstrap, ddof=1))
+
+    def to_dict(self) -> dict:
+        """JSON-ready summary (no runs)."""
+        d = {
+            "probability": self.probability,
+            "std_error": self.std_error,
+            "ci_low": self.ci[0],
+            "ci_high": self.ci[1],
+            "method": self.method,
+            "n_mc": self.n_mc,
+            "n_critical": self.n_critical,
+            "n_is": self.n_is,
+            "n_simulations": self.n_simulations,
+            "tries_mc": self.tries_mc,
+            "tries_is": self.tries_is,
+            "collisions_mc": self.collisions_mc,
+            "collisions_is": self.collisions_is,
+            "ess": self.ess,
+            "pareto_k": None if math.isnan(self.pareto_k) else self.pareto_k,
+            "reliable": self.reliable,
+            "crude_mc": {"probability": self.crude.probability, "std_error": self.crude.std_error,
+                         "ci_low": self.crude.ci[0], "ci_high": self.crude.ci[1]},
+            "seed": self.seed,
+            "warnings": list(self.warnings),
+            "stages": [dict(s) for s in self.stages],
+        }
+        if self.bootstrap is not None:
+            b = np.asarray(self.bootstrap, dtype=float)
+            d["bootstrap"] = {"n": int(b.size), "std": self.bootstrap_std, "values": b.tolist(),
+                              "q025": float(np.quantile(b, 0.025)) if b.size else None,
+                              "q975": float(np.quantile(b, 0.975)) if b.size else None}
+        return d
+
+    def summary(self) -> str:
+        """A few readable lines."""
+        lo, hi = self.ci
+        lines = [
+            f"P(collision) = {self.probability:.4g}  (std. error {self.std_error:.2g}, 95 % interval "
+            f"[{lo:.3g}, {hi:.3g}]), method {self.method}",
+            f"  crude MC: {self.collisions_mc} collisions in {self.n_mc} runs ({self.tries_mc} draws); "
+            f"IS: {self.collisions_is} collisions in {self.n_is} runs ({self.tries_is} draws); "
+            f"{self.n_simulations} simulations in all",
+            f"  effective collisions {self.ess:.1f}, Pareto k-hat {self.pareto_k:.2f}, "
+            + ("interval reliable" if self.reliable else "interval NOT reliable"),
+        ]
+        if self.bootstrap_std is not None:
+            lines.append(f"  data uncertainty: std {self.bootstrap_std:.2g} over {len(self.bootstrap)} density refits")
+        lines += [f"  warning: {w}" for w in self.warnings]
+        return "\n".join(lines)
+
+
+# ---------------------------------------------------------------------------------------------------------------
+# Simulators
+
+
+def _frame(out: Any, n: int) -> pd.DataFrame:
+    df = pd.DataFrame({k: np.asarray(out[k]) for k in OUTCOMES if k in out})
+    missing = [k for k in ("collision", "min_ttc") if k not in df]
+    if missing or len(df) != n:
+        raise ValueError(f"a simulator must return {n} rows with collision and min_ttc, got {list(df)} x {len(df)}")
+    df["collision"] = df["collision"].astype(bool)
+    df["min_ttc"] = df["min_ttc"].astype(float)
+    df["impact_speed"] = df["impact_speed"].astype(float) if "impact_speed" in df else 0.0
+    return df[list(OUTCOMES)]
+
+
+def _fsm_rollout(X: np.ndarray) -> dict:
+    import envs
+
+    return envs.rollout(X, controller="fsm")
+
+
+def _cut_in_valid(X: np.ndarray) -> np.ndarray:
+    from envs.params import is_valid
+
+    return is_valid(X)
+
+
+def _all_valid(X: np.ndarray) -> np.ndarray:
+    return np.ones(np.shape(X)[0], dtype=bool)
+
+
+def vector_env_rollout(X: np.ndarray, policy: Any) -> dict:
+    """Outcomes of the cut-in runs X (n, 4) with a batched policy (reset(n), act(obs) -> (n, 1)) in the vector env."""
+    from envs.vector import run_policy
+
+    return run_policy(X, policy)
+
+
+def _progress(total: int, desc: str, enabled: bool):
+    if not enabled:
+        return None
+    from tqdm.auto import tqdm
+
+    return tqdm(total=total, desc=desc, unit="run", leave=False, dynamic_ncols=True)
+
+
+# ---------------------------------------------------------------------------------------------------------------
+# The Assessor
+
+
+def default_importance_density(X: np.ndarray, bandwidth_factor: float = 1.0) -> Density:
+    """A KDE with its own leave-one-out bandwidth (times bandwidth_factor) on the critical runs X (n, d)."""
+    try:
+        from scenario_risk.density import KDE
+    except ImportError:  # the package's public re-export is not there yet
+        from scenario_risk.density.kde import KDE
+
+    return KDE(bandwidth_factor=bandwidth_factor).fit(X)
+
+
+class Assessor:
+    """Estimates P(collision) of a system under test by simulation over an exposure density.
+
+    simulator: X (n, d) -> DataFrame (or dict) with collision (bool), min_ttc [s] and optionally impact_speed
+    [m/s]; default the cut-in with the FSM through the fused `envs.rollout`. policy: a batched policy stepped
+    through the cut-in vector env instead (reset(n), act(obs)). valid: X -> (n,) bool, the parameter set both
+    densities are truncated to (default: envs.params.is_valid for the cut-in, all valid for a user simulator).
+    importance_density: (X, bandwidth_factor) -> density fitted on the critical runs (default: the KDE).
+    batch_size: runs per simulator call. progress: a progress bar on stderr for the simulation stages.
+
+    >>> import numpy as np, pandas as pd
+    >>> class Normal:
+    ...     def log_prob(self, X): return -0.5 * (X**2).sum(1) - X.shape[1] * 0.9189385332046727
+    ...     def sample(self, n, rng): return np.random.default_rng(rng).standard_normal((n, 2))
+    >>> sim = lambda X: pd.DataFrame({"collision": X[:, 0] > 1.0, "min_ttc": np.maximum(1.0 - X[:, 0], 0)})
+    >>> est = Assessor(simulator=sim).estimate(Normal(), n_mc=1000, n_critical=50, n_is=1000, seed=1)
+    >>> abs(est.probability - 0.1587) < 4 * est.std_error
+    True
+    """
+
+    def __init__(
+        self,
+        simulator: Callable[[np.ndarray], Any] | None = None,
+        valid: Callable[[np.ndarray], np.ndarray] | None = None,
+        *,
+        policy: Any = None,
+        importance_density: Callable[..., Density] | None = None,
+        param_names: Sequence[str] | None = None,
+        batch_size: int = 50_000,
+        progress: bool = False,
+    ):
+        if simulator is not None and policy is not None:
+            raise ValueError("give a simulator or a policy, not both")
+        _check_count("batch_size", batch_size)
+        cut_in = simulator is None
+        if policy is not None:
+            self._simulator = lambda X: vector_env_rollout(X, policy)
+        else:
+            self._simulator = _fsm_rollout if cut_in else simulator
+        if valid is None:
+            valid = _cut_in_valid if cut_in else _all_valid
+        self.valid = valid
+        if param_names is None and cut_in:
+            from envs.params import PARAM_NAMES
+
+            param_names = PARAM_NAMES
+        self.param_names = tuple(param_names) if param_names is not None else None
+        self.importance_density = importance_density or default_importance_density
+        self.batch_size = int(batch_size)
+        self.progress = progress
+
+    # -- simulation ---------------------------------------------------------------------------------------------
+
+    def simulate(self, X: np.ndarray, _bar=None) -> pd.DataFrame:
+        """Outcomes of the runs X (n, d): DataFrame with collision, min_ttc [s], impact_speed [m/s]."""
+        X = np.asarray(X, dtype=float)
+        if X.ndim != 2:
+            raise ValueError(f"parameters must have shape (n, d), got {X.shape}")
+        parts = []
+        for start in range(0, X.shape[0], self.batch_size):
+            chunk = X[start : start + self.batch_size]
+            parts.append(_frame(self._simulator(chunk), chunk.shape[0]))
+            if _bar is not None:
+                _bar.update(chunk.shape[0])
+        if not parts:
+            return _frame({k: np.zeros(0) for k in OUTCOMES}, 0)
+        return pd.concat(parts, ignore_index=True)
+
+    def _draw_and_simulate(self, density: Density, n: int, rng: np.random.Generator, desc: str):
+        X, tries = sampling.sample_valid(density, n, rng, self.valid)
+        bar = _progress(n, desc, self.progress)
+        try:
+            out = self.simulate(X, bar)
+        finally:
+            if bar is not None:
+                bar.close()
+        return X, tries, out
+
+    # -- estimation ---------------------------------------------------------------------------------------------
+
+    def estimate(
+        self,
+        density: Density,
+        method: str = "adaptive",
+        n_mc: int = 10_000,
+        n_critical: int = 200,
+        n_is: int = 10_000,
+        seed: int | np.random.Generator | None = 0,
+        *,
+        options: Adaptive | None = None,
+        n_bootstrap: int = 0,
+        data: np.ndarray | None = None,
+        refit: Callable[[np.ndarray], Density] | None = None,
+    ) -> RiskEstimate:
+        """P(collision) for x ~ density truncated to the valid set.
+
+        method: "adaptive" (default) or "paper" (see the module docstring). n_mc, n_critical, n_is: the budget
+        (`ImportanceSampling`). seed: int or Generator; the same seed gives the same estimate.
+        n_bootstrap, data, refit: data uncertainty: refit(resample of data) B times and re-weight the same IS runs
+        with each refitted density (data: the (m, d) sample the density was fitted on).
+        """
+        if method not in METHODS:
+            raise ValueError(f"unknown method {method!r}; choose one of {', '.join(METHODS)}")
+        budget = ImportanceSampling(n_mc, n_critical, n_is)
+        options = options or Adaptive()
+        if n_bootstrap < 0 or (n_bootstrap > 0 and (data is None or refit is None)):
+            raise ValueError("n_bootstrap > 0 needs the data and a refit function")
+        seed_value = seed if isinstance(seed, (int, np.integer)) else None
+        rng = sampling.as_rng(seed)
+
+        # 1. crude Monte Carlo from p truncated to the valid set
+        X_mc, tries_mc, out_mc = self._draw_and_simulate(density, budget.n_mc, rng, "crude MC")
+        crude = sampling.mc_estimate(out_mc["collision"].to_numpy())
+        log_p_mc = np.asarray(density.log_prob(X_mc), dtype=float)
+        log_zp = math.log(budget.n_mc / tries_mc)
+        rel_var_zp = (1 - budget.n_mc / tries_mc) / budget.n_mc
+
+        runs = [_runs_frame("mc", X_mc, out_mc, log_p_mc, log_p_mc, np.zeros(budget.n_mc))]
+        stages: list[dict] = [{"stage": "mc", "runs": budget.n_mc, "tries": tries_mc,
+                               "collisions": crude.n_hits}]
+
+        if method == "paper":
+            order = sampling.criticality_order(out_mc["collision"], out_mc["min_ttc"], out_mc["impact_speed"])
+            critical = X_mc[order[: budget.n_critical]]
+            runs[0]["critical"] = np.isin(np.arange(budget.n_mc), order[: budget.n_critical])
+            q = self.importance_density(critical)
+            n_final = budget.n_is
+        else:
+            q, n_final = self._adapt(density, budget, options, rng, X_mc, out_mc, log_p_mc, log_zp, runs, stages)
+
+        # final importance-sampling stage
+        X_is, tries_is, out_is = self._draw_and_simulate(q, n_final, rng, "importance sampling")
+        log_p = np.asarray(density.log_prob(X_is), dtype=float)
+        log_q = np.asarray(q.log_prob(X_is), dtype=float)
+        log_zq = math.log(n_final / tries_is)
+        rel_var_c = rel_var_zp + (1 - n_final / tries_is) / n_final
+        collided = out_is["collision"].to_numpy()
+        est = sampling.is_estimate(collided, log_p, log_q, log_zq - log_zp, rel_var_c)
+        log_w = sampling.log_weights(log_p, log_q, log_zq - log_zp)
+        runs.append(_runs_frame("is", X_is, out_is, log_p, log_q, log_w))
+        stages.append({"stage": "is", "runs": n_final, "tries": tries_is, "collisions": est.n_hits})
+
+        v = np.where(collided, np.exp(log_w), 0.0)
+        khat = sampling.pareto_khat(v)
+        messages: list[str] = []
+        probability, se, ci = est.probability, est.std_error, est.ci
+        if est.n_hits == 0:
+            # No collision in the IS stage: 0, with the crude MC's exact upper bound (the IS stage gives none:
+            # its density may simply miss the failure set).
+            probability, se = 0.0, 0.0
+            ci = (0.0, sampling.clopper_pearson(crude.n_hits, crude.n, 0.95)[1] if crude.n_hits
+                  else sampling.zero_hits_upper(crude.n))
+            messages.append(f"no collision observed in the importance-sampling stage: estimate 0, 95 % upper "
+                            f"bound {ci[1]:.3g} from the crude MC")
+        elif not (khat <= KHAT_LIMIT):  # NaN (too few collisions to fit) counts as a failure
+            messages.append(f"heavy-tailed importance weights (Pareto k-hat {khat:.2f} > {KHAT_LIMIT}): "
+                            "the interval cannot be trusted")
+        if 0 < est.n_hits < MIN_COLLISIONS:
+            messages.append(f"only {est.n_hits} collisions in the importance-sampling stage: the standard error "
+                            "is itself uncertain")
+        reliable = not messages
+
+        boot = None
+        if n_bootstrap:
+            boot = self._bootstrap(density, data, refit, n_bootstrap, rng, X_is, collided, log_q, log_zq, n_final)
+
+        for m in messages:
+            warnings.warn(m, RiskWarning, stacklevel=2)
+        runs_df = pd.concat(runs, ignore_index=True)
+        runs_df["critical"] = runs_df["critical"].fillna(False).astype(bool)
+        return RiskEstimate(
+            probability=float(probability), std_error=float(se), ci=(float(ci[0]), float(ci[1])), method=method,
+            n_mc=budget.n_mc, n_critical=budget.n_critical, n_is=n_final, n_simulations=len(runs_df),
+            tries_mc=tries_mc, tries_is=tries_is, collisions_mc=crude.n_hits, collisions_is=est.n_hits,
+            ess=est.ess, pareto_k=khat, reliable=reliable, crude=crude, seed=seed_value,
+            warnings=tuple(messages), stages=tuple(stages), bootstrap=boot, runs=self._name_columns(runs_df),
+        )
+
+    def _adapt(self, density, budget, options, rng, X_mc, out_mc, log_p_mc, log_zp, runs, stages):
+        """Cross-entropy-style stages; returns the final importance density and the runs left for it."""
+        n_stage = max(budget.n_critical, int(options.stage_fraction * budget.n_is))
+        if options.max_stages * n_stage > budget.n_is // 2:
+            n_stage = max(1, budget.n_is // (2 * max(options.max_stages, 1)))
+        # pool of all runs so far, and the densities they were drawn from (truncated: log q - log Z_q)
+        X_all, out_all, log_p_all = X_mc, out_mc, log_p_mc
+        proposals: list[tuple[Density, float, int]] = [(density, log_zp, budget.n_mc)]
+        used = 0
+        for k in range(options.max_stages + 1):
+            collided = out_all["collision"].to_numpy()
+            final = collided.sum() >= budget.n_critical or k == options.max_stages
+            if collided.sum() >= budget.n_critical:
+                # p restricted to the failure set: collisions drawn by their deterministic-mixture weight
+                idx_c = np.flatnonzero(collided)
+                log_w = log_p_all[idx_c] - _log_mixture(proposals, X_all[idx_c])
+                chosen = idx_c[sampling.weighted_subset(log_w, budget.n_critical, rng)]
+            else:
+                order = sampling.criticality_order(collided, out_all["min_ttc"])  # collisions tie: all of them
+                chosen = order[: budget.n_critical]
+            critical = X_all[chosen]
+            q = self._defensive(density, critical, options)
+            stages[-1]["critical_collisions"] = int(collided[chosen].sum())
+            if final:
+                break
+            X, tries, out = self._draw_and_simulate(q, n_stage, rng, f"adaptation {k + 1}")
+            used += n_stage
+            log_q = np.asarray(q.log_prob(X), dtype=float)
+            log_zq = math.log(n_stage / tries)
+            log_p = np.asarray(density.log_prob(X), dtype=float)
+            runs.append(_runs_frame(f"stage{k + 1}", X, out, log_p, log_q, log_p - log_q + log_zq - log_zp))
+            stages.append({"stage": f"stage{k + 1}", "runs": n_stage, "tries": tries,
+                           "collisions": int(out["collision"].sum())})
+            proposals.append((q, log_zq, n_stage))
+            X_all = np.concatenate([X_all, X])
+            out_all = pd.concat([out_all, out], ignore_index=True)
+            log_p_all = np.concatenate([log_p_all, log_p])
+        # mark the runs that shaped the final density
+        offset = 0
+        for frame in runs:
+            frame["critical"] = np.isin(np.arange(offset, offset + len(frame)), chosen)
+            offset += len(frame)
+        return q, budget.n_is - used
+
+    def _defensive(self, density: Density, critical: np.ndarray, options: Adaptive) -> Density:
+        components = [self.importance_density(critical)]
+        shares = [options.kde_share]
+        if options.wide_share > 0:
+            components.append(self.importance_density(critical, bandwidth_factor=options.wide_factor))
+            shares.append(options.wide_share)
+        if options.p_share > 0:
+            components.append(density)
+            shares.append(options.p_share)
+        return Mixture(components, shares) if len(components) > 1 else components[0]
+
+    def _bootstrap(self, density, data, refit, B, rng, X_is, collided, log_q, log_zq, n_final) -> np.ndarray:
+        data = np.asarray(data, dtype=float)
+        m = data.shape[0]
+        values = np.empty(B)
+        bar = _progress(B, "bootstrap refits", self.progress)
+        try:
+            for b in range(B):
+                p_b = refit(data[rng.integers(0, m, size=m)])
+                # the refitted density's own acceptance rate on the valid set (draws only, no simulation)
+                n_z = 10_000
+                _, tries = sampling.sample_valid(p_b, n_z, rng, self.valid)
+                log_pb = np.asarray(p_b.log_prob(X_is[collided]), dtype=float)
+                lw = log_pb - log_q[collided] + log_zq - math.log(n_z / tries)
+                values[b] = float(np.exp(special.logsumexp(lw)) / n_final) if lw.size else 0.0
+                if bar is not None:
+                    bar.update(1)
+        finally:
+            if bar is not None:
+                bar.close()
+        return values
+
+    def _name_columns(self, df: pd.DataFrame) -> pd.DataFrame:
+        d = sum(1 for c in df.columns if isinstance(c, int))
+        names = self.param_names if self.param_names is not None and len(self.param_names) == d else None
+        return df.rename(columns={k: (names[k] if names else f"x{k}") for k in range(d)})
+
+
+def _log_mixture(proposals: list[tuple[Density, float, int]], X: np.ndarray) -> np.ndarray:
+    """log of the deterministic mixture sum_s (n_s / N) q_s,V(x) of the truncated proposals."""
+    total = sum(n for _, _, n in proposals)
+    terms = [np.asarray(q.log_prob(X), dtype=float) - log_z + math.log(n / total) for q, log_z, n in proposals]
+    return special.logsumexp(np.stack(terms), axis=0)
+
+
+def _runs_frame(stage: str, X: np.ndarray, out: pd.DataFrame, log_p, log_q, log_w) -> pd.DataFrame:
+    df = pd.DataFrame(X, columns=list(range(X.shape[1])))
+    df.insert(0, "stage", stage)
+    for k in OUTCOMES:
+        df[k] = out[k].to_numpy()
+    df["log_p"] = log_p
+    df["log_q"] = log_q
+    df["weight"] = np.exp(log_w)
+    return df

@@ -1,0 +1,144 @@
+"""Analytic validation of the risk estimators: coverage of the 95 % interval over many seeds, at known P.
+
+Known problems: a 4-D Gaussian exposure density (diagonal, cut-in-like means and scales) and an instant simulator
+whose failure set has a closed-form probability:
+  linear: (z_1 + z_2 + z_3 + z_4) / 2 > t        (z the standardised parameters), P = Phi(-t)
+  corner: z_1 > t and z_2 > t                     (a two-sided corner),            P = Phi(-t)^2
+The simulator reports collision, a min-TTC-like margin (distance to the failure set, 0 on collision) and an
+impact-speed-like depth. The importance densities are the project's KDE, as in the cut-in.
+
+    python scripts/validate_estimators.py --seeds 100            # the table of the README (several minutes)
+    python scripts/validate_estimators.py --seeds 10 --p 1e-3    # a quick look
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import sys
+import time
+import warnings
+
+import numpy as np
+import pandas as pd
+from scipy import stats
+
+from scenario_risk.assessor import Assessor, RiskWarning
+
+SHAPES = ("linear", "corner")
+METHODS = ("adaptive", "paper")
+PROBABILITIES = (1e-3, 1e-4, 3e-5, 1e-5, 1e-6)
+
+
+class Gaussian:
+    """Diagonal Gaussian density (d,) with exact log_prob and sample."""
+
+    def __init__(self, mean, scale):
+        self.mean = np.asarray(mean, dtype=float)
+        self.scale = np.asarray(scale, dtype=float)
+
+    def log_prob(self, X: np.ndarray) -> np.ndarray:
+        z = (np.asarray(X, dtype=float) - self.mean) / self.scale
+        return -0.5 * np.sum(z**2, axis=1) - np.sum(np.log(self.scale)) - 0.5 * len(self.mean) * math.log(2 * math.pi)
+
+    def sample(self, n: int, rng) -> np.ndarray:
+        rng = np.random.default_rng(rng) if not isinstance(rng, np.random.Generator) else rng
+        return self.mean + self.scale * rng.standard_normal((n, len(self.mean)))
+
+
+DENSITY = Gaussian(mean=[25.0, 22.0, 0.7, 28.0], scale=[4.0, 5.0, 0.3, 12.0])
+
+
+class Problem:
+    """A failure set of known probability under DENSITY: a simulator X (n, 4) -> DataFrame and the truth."""
+
+    def __init__(self, shape: str, probability: float, density: Gaussian = DENSITY):
+        if shape not in SHAPES:
+            raise ValueError(f"unknown shape {shape!r}")
+        self.shape, self.probability, self.density = shape, float(probability), density
+        self.t = float(stats.norm.isf(probability if shape == "linear" else math.sqrt(probability)))
+
+    def margin(self, X: np.ndarray) -> np.ndarray:
+        z = (np.asarray(X, dtype=float) - self.density.mean) / self.density.scale
+        if self.shape == "linear":
+            return self.t - z.sum(axis=1) / 2.0
+        return np.maximum(self.t - z[:, 0], self.t - z[:, 1])
+
+    def __call__(self, X: np.ndarray) -> pd.DataFrame:
+        g = self.margin(X)
+        return pd.DataFrame({"collision": g < 0, "min_ttc": np.maximum(g, 0.0), "impact_speed": np.maximum(-g, 0.0)})
+
+
+def run_one(problem: Problem, method: str, seed: int, n_mc=10_000, n_critical=200, n_is=10_000) -> dict:
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RiskWarning)
+        est = Assessor(simulator=problem).estimate(problem.density, method=method, n_mc=n_mc,
+                                                   n_critical=n_critical, n_is=n_is, seed=seed)
+    lo, hi = est.ci
+    return {"shape": problem.shape, "P": problem.probability, "method": method, "seed": seed,
+            "estimate": est.probability, "std_error": est.std_error, "ci_low": lo, "ci_high": hi,
+            "covered": lo <= problem.probability <= hi, "reliable": est.reliable, "pareto_k": est.pareto_k,
+            "collisions_is": est.collisions_is, "n_simulations": est.n_simulations}
+
+
+def summarise(runs: pd.DataFrame) -> pd.DataFrame:
+    """Per method, shape and P: coverage, mean / truth and its z-score, flagged share, coverage when not flagged."""
+    rows = []
+    for (method, shape, p), g in runs.groupby(["method", "shape", "P"], sort=False):
+        mean = g["estimate"].mean()
+        sem = g["estimate"].std(ddof=1) / math.sqrt(len(g))
+        ok = g[g["reliable"]]
+        rows.append({
+            "method": method, "shape": shape, "P": p, "seeds": len(g),
+            "coverage %": 100 * g["covered"].mean(),
+            "mean/truth": mean / p,
+            "z of mean": (mean - p) / sem if sem > 0 else float("nan"),
+            "median rel. SE": (g["std_error"] / p).median(),
+            "flagged %": 100 * (1 - g["reliable"].mean()),
+            "coverage unflagged %": 100 * ok["covered"].mean() if len(ok) else float("nan"),
+        })
+    return pd.DataFrame(rows)
+
+
+def markdown(table: pd.DataFrame) -> str:
+    cols = list(table.columns)
+    lines = ["| " + " | ".join(cols) + " |", "|" + "---|" * len(cols)]
+    for _, r in table.iterrows():
+        cells = []
+        for c in cols:
+            v = r[c]
+            if c == "P":
+                cells.append(f"{v:.0e}")
+            elif isinstance(v, float):
+                cells.append(f"{v:.2f}" if c in ("mean/truth", "z of mean", "median rel. SE") else f"{v:.0f}")
+            else:
+                cells.append(str(v))
+        lines.append("| " + " | ".join(cells) + " |")
+    return "\n".join(lines)
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--seeds", type=int, default=100)
+    ap.add_argument("--p", type=float, nargs="+", default=list(PROBABILITIES))
+    ap.add_argument("--shape", nargs="+", default=list(SHAPES), choices=SHAPES)
+    ap.add_argument("--method", nargs="+", default=list(METHODS), choices=METHODS)
+    ap.add_argument("--csv", help="write every run to this CSV file")
+    args = ap.parse_args(argv)
+    rows = []
+    t0 = time.perf_counter()
+    for method in args.method:
+        for shape in args.shape:
+            for p in args.p:
+                problem = Problem(shape, p)
+                rows += [run_one(problem, method, seed) for seed in range(args.seeds)]
+                print(f"{method:8s} {shape:6s} P={p:.0e} done ({time.perf_counter() - t0:.0f} s)", file=sys.stderr)
+    runs = pd.DataFrame(rows)
+    if args.csv:
+        runs.to_csv(args.csv, index=False)
+    print(markdown(summarise(runs)))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
