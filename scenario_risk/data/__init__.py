@@ -1,0 +1,34 @@
+"""Scenario data: the synthetic cut-in world with a known density, validated loading, highD cut-in extraction.
+
+    from scenario_risk.data import load, bundled, SyntheticWorld
+    df = load("cutins.csv")        # CSV or Parquet parameter table, validated (pandas DataFrame)
+    df = bundled()                 # the bundled default data set (2916 synthetic cut-ins)
+    world = SyntheticWorld()       # exact log_prob(X), sample(n, rng), entropy, true_probability
+"""
+
+from __future__ import annotations
+
+from scenario_risk.data.bundled_set import bundled, synthetic_table, tno
+from scenario_risk.data.loading import OutsideValidSetWarning, load, parameters
+from scenario_risk.data.synthetic import SyntheticWorld
+from scenario_risk.data.writing import write_table
+
+__all__ = [
+    "OutsideValidSetWarning",
+    "SyntheticWorld",
+    "bundled",
+    "extract_highd",
+    "load",
+    "parameters",
+    "synthetic_table",
+    "tno",
+    "write_table",
+]
+
+
+def __getattr__(name: str):
+    if name == "extract_highd":
+        from scenario_risk.data.highd import extract_highd
+
+        return extract_highd
+    raise AttributeError(f"module 'scenario_risk.data' has no attribute {name!r}")

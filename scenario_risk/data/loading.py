@@ -1,0 +1,137 @@
+"""Loading parameter tables (CSV or Parquet) with validation: a bad file is refused naming file, row and column.
+
+A full table has the four columns of envs.params.PARAM_NAMES (SI units). A partial table without `lateral_speed`
+(like the TNO data, which have no lateral speed) loads too, for density estimation only. Extra columns (recording
+id, vehicle ids, frame, ...) are passed through unchanged after the parameter columns.
+
+Row numbers in messages count data rows from 1 (for a CSV file, data row r is on line r + 1).
+"""
+
+from __future__ import annotations
+
+import os
+import warnings
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+from envs.params import PARAM_NAMES, PARAM_UNITS
+from scenario_risk.errors import InputError
+
+OPTIONAL_PARAMS: tuple[str, ...] = ("lateral_speed",)
+"""Parameters a table may lack (then it serves density estimation only, not simulation)."""
+
+# Valid set of scenario.md, per column: (strictly positive?, text of the rule).
+_RULES: dict[str, tuple[bool, str]] = {
+    "ego_speed": (True, "> 0"),
+    "cutin_speed": (False, ">= 0"),
+    "lateral_speed": (True, "> 0"),
+    "distance": (True, "> 0"),
+}
+
+
+class OutsideValidSetWarning(UserWarning):
+    """A partial table (density estimation only) has values outside the valid set of scenario.md."""
+
+
+def _read(path: Path) -> pd.DataFrame:
+    suffix = path.suffix.lower()
+    if suffix not in (".csv", ".parquet", ".pq"):
+        raise InputError(f"{path}: unknown table format {suffix!r} (use .csv or .parquet)")
+    if not path.is_file():
+        raise InputError(f"{path}: no such file")
+    if path.stat().st_size == 0:
+        raise InputError(f"{path}: empty file (expected a header with columns {', '.join(PARAM_NAMES)})")
+    try:
+        if suffix == ".csv":
+            # everything as text first: numeric checks below then name the offending cell
+            return pd.read_csv(path, dtype=str, keep_default_na=False, skipinitialspace=True)
+        return pd.read_parquet(path)
+    except (pd.errors.ParserError, pd.errors.EmptyDataError, OSError, ValueError) as exc:
+        raise InputError(f"{path}: cannot read as {suffix[1:]}: {str(exc).splitlines()[0]}") from None
+
+
+def _numeric_column(path: Path, name: str, column: pd.Series) -> np.ndarray:
+    """The column as float64, or InputError at the first cell that is not a finite number."""
+    if column.dtype == object or pd.api.types.is_string_dtype(column):
+        text = column.astype(str).str.strip()
+        values = pd.to_numeric(text, errors="coerce").to_numpy(dtype=np.float64)
+        missing = text.isin(["", "nan", "NaN", "NA", "N/A", "null", "None"]).to_numpy()
+        bad = np.isnan(values) & ~missing
+        if bad.any():
+            r = int(np.flatnonzero(bad)[0])
+            raise InputError(f"{path}: row {r + 1}, column {name}: {text.iloc[r]!r} is not a number")
+        values[missing] = np.nan
+    elif pd.api.types.is_bool_dtype(column) or not pd.api.types.is_numeric_dtype(column):
+        raise InputError(f"{path}: column {name}: must be numeric, got {column.dtype}")
+    else:
+        values = column.to_numpy(dtype=np.float64, na_value=np.nan)
+    finite = np.isfinite(values)
+    if not finite.all():
+        r = int(np.flatnonzero(~finite)[0])
+        what = "is missing (NaN)" if np.isnan(values[r]) else f"must be finite, got {values[r]!r}"
+        raise InputError(f"{path}: row {r + 1}, column {name}: {what}")
+    return values
+
+
+def load(path: str | os.PathLike, *, valid_set: bool | None = None) -> pd.DataFrame:
+    """Read and validate a parameter table; returns a DataFrame, parameter columns (float64, SI) first.
+
+    Args:
+        path: a .csv or .parquet file, one row per cut-in.
+        valid_set: check the valid set of scenario.md (ego_speed > 0, cutin_speed >= 0, lateral_speed > 0,
+            distance > 0). Default: refuse violations in a full table; in a partial table (no lateral speed:
+            density estimation only) warn with OutsideValidSetWarning and keep the rows, so real data with
+            measurement noise (a stopped car at -0.4 m/s) stay as recorded.
+
+    Raises:
+        InputError (a ValueError): file missing or unreadable, empty, a required column missing, a cell that is
+            not a finite number, or a value outside the valid set; the message names file, row and column.
+    """
+    path = Path(path)
+    df = _read(path)
+    df.columns = [str(c).strip() for c in df.columns]
+    duplicated = pd.Index(df.columns)[pd.Index(df.columns).duplicated()]
+    if len(duplicated):
+        raise InputError(f"{path}: column {duplicated[0]} appears more than once")
+    required = [p for p in PARAM_NAMES if p not in OPTIONAL_PARAMS]
+    missing = [p for p in required if p not in df.columns]
+    if missing:
+        raise InputError(
+            f"{path}: missing column {', '.join(missing)} (a parameter table needs {', '.join(PARAM_NAMES)};"
+            f" found {', '.join(df.columns) or 'no columns'})"
+        )
+    if len(df) == 0:
+        raise InputError(f"{path}: no data rows (only a header)")
+    params = [p for p in PARAM_NAMES if p in df.columns]
+    full = len(params) == len(PARAM_NAMES)
+    check = full if valid_set is None else valid_set
+    out = pd.DataFrame({p: _numeric_column(path, p, df[p]) for p in params})
+    for p in params:
+        strict, rule = _RULES[p]
+        values = out[p].to_numpy()
+        bad = (values <= 0) if strict else (values < 0)
+        if bad.any():
+            r = int(np.flatnonzero(bad)[0])
+            message = (
+                f"{path}: row {r + 1}, column {p}: must be {rule} [{PARAM_UNITS[p]}], got {values[r]!r}"
+                f" ({int(bad.sum())} such row{'s' if bad.sum() > 1 else ''})"
+            )
+            if check:
+                raise InputError(message)
+            if valid_set is None:
+                warnings.warn(message + "; kept (partial table)", OutsideValidSetWarning, stacklevel=2)
+    extras = [c for c in df.columns if c not in params]
+    for c in extras:
+        col = df[c]
+        if col.dtype == object:  # a CSV reads as text: give numeric id columns their numbers back
+            numbers = pd.to_numeric(col, errors="coerce")
+            col = numbers if not numbers.isna().any() else col
+        out[c] = col.to_numpy()
+    return out
+
+
+def parameters(df: pd.DataFrame) -> np.ndarray:
+    """The parameter columns of a loaded table as a float64 array (n, k), in PARAM_NAMES order."""
+    return df[[p for p in PARAM_NAMES if p in df.columns]].to_numpy(dtype=np.float64)
