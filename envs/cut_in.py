@@ -8,6 +8,7 @@ The action is the ego acceleration [m/s^2]; `envs.fsm.FSM` is the default system
 from __future__ import annotations
 
 import copy
+import os
 
 import numpy as np
 from gymnasium import spaces
@@ -183,6 +184,10 @@ class CutInEnv(AbstractEnv):
         self.crashed_highway_env = False  # highway-env's own rectangle test on the latest state
         self._settled = False
         config = dict(config or {}, **kwargs)
+        if render_mode == "rgb_array":
+            # Frames need no window: SDL's offscreen driver draws on headless machines too. (highway-env
+            # draws nothing under the "dummy" driver.)
+            os.environ.setdefault("SDL_VIDEODRIVER", "offscreen")
         super().__init__(config, render_mode)
 
     def define_spaces(self) -> None:
