@@ -42,6 +42,10 @@ OUTCOMES = ("collision", "min_ttc", "impact_speed")
 KHAT_LIMIT = 0.7
 # Fewer collisions than this in the IS stage: the standard error itself is too noisy to trust.
 MIN_COLLISIONS = 20
+# Out of adaptation stages with at least this many collisions: fit the final density on the collisions alone.
+MIN_CRITICAL_COLLISIONS = 20
+# Fewer collisions than this among the runs that shaped the importance density: it extrapolates from near misses.
+MIN_SHAPING_COLLISIONS = 5
 
 
 class RiskWarning(UserWarning):
@@ -82,7 +86,7 @@ class Adaptive:
     max_stages: int = 5  # adaptation stages at most; the final stage keeps the rest (>= half of n_is)
     kde_share: float = 0.8  # mixture weight of the KDE on the critical runs
     wide_share: float = 0.15  # ... of the same KDE with an inflated bandwidth
-    wide_factor: float = 2.0  # bandwidth inflation of the wide component
+    wide_factor: float = 3.0  # bandwidth inflation of the wide component (reaches further: faster stages)
     p_share: float = 0.05  # ... of the exposure density itself (bounds every weight by 1 / p_share)
 
     def __post_init__(self) -> None:
@@ -241,21 +245,22 @@ def _progress(total: int, desc: str, enabled: bool):
         return None
     from tqdm.auto import tqdm
 
-    return tqdm(total=total, desc=desc, unit="run", leave=False, dynamic_ncols=True)
+    return tqdm(total=total, desc=desc, unit="run", leave=False, dynamic_ncols=True,
+                disable=None)  # None: only on a terminal
 
 
 # ---------------------------------------------------------------------------------------------------------------
 # The Assessor
 
 
-def default_importance_density(X: np.ndarray, bandwidth_factor: float = 1.0) -> Density:
-    """A KDE with its own leave-one-out bandwidth (times bandwidth_factor) on the critical runs X (n, d)."""
+def default_importance_density(X: np.ndarray, bandwidth_factor: float = 1.0, bandwidth: float | None = None) -> Density:
+    """A KDE on the critical runs X (n, d): its own leave-one-out bandwidth (or the given one) times the factor."""
     try:
         from scenario_risk.density import KDE
     except ImportError:  # the package's public re-export is not there yet
         from scenario_risk.density.kde import KDE
 
-    return KDE(bandwidth_factor=bandwidth_factor).fit(X)
+    return KDE(bandwidth=bandwidth, bandwidth_factor=bandwidth_factor).fit(X)
 
 
 class Assessor:
@@ -265,7 +270,7 @@ class Assessor:
     [m/s]; default the cut-in with the FSM through the fused `envs.rollout`. policy: a batched policy stepped
     through the cut-in vector env instead (reset(n), act(obs)). valid: X -> (n,) bool, the parameter set both
     densities are truncated to (default: envs.params.is_valid for the cut-in, all valid for a user simulator).
-    importance_density: (X, bandwidth_factor) -> density fitted on the critical runs (default: the KDE).
+    importance_density: (X, bandwidth_factor=1.0) -> density fitted on the critical runs (default: the KDE).
     batch_size: runs per simulator call. progress: a progress bar on stderr for the simulation stages.
 
     >>> import numpy as np, pandas as pd
@@ -385,6 +390,7 @@ class Assessor:
             runs[0]["critical"] = np.isin(np.arange(budget.n_mc), order[: budget.n_critical])
             q = self.importance_density(critical)
             n_final = budget.n_is
+            stages[-1]["critical_collisions"] = int(out_mc["collision"].to_numpy()[order[: budget.n_critical]].sum())
         else:
             q, n_final = self._adapt(density, budget, options, rng, X_mc, out_mc, log_p_mc, log_zp, runs, stages)
 
@@ -415,6 +421,11 @@ class Assessor:
         elif not (khat <= KHAT_LIMIT):  # NaN (too few collisions to fit) counts as a failure
             messages.append(f"heavy-tailed importance weights (Pareto k-hat {khat:.2f} > {KHAT_LIMIT}): "
                             "the interval cannot be trusted")
+        shaping = stages[-2]["critical_collisions"]
+        if est.n_hits and shaping < MIN_SHAPING_COLLISIONS:
+            messages.append(f"the importance density was shaped by near misses ({shaping} collisions among the "
+                            f"{budget.n_critical} critical runs): it may miss part of the failure set, and the "
+                            "interval be too narrow")
         if 0 < est.n_hits < MIN_COLLISIONS:
             messages.append(f"only {est.n_hits} collisions in the importance-sampling stage: the standard error "
                             "is itself uncertain")
@@ -447,8 +458,9 @@ class Assessor:
         used = 0
         for k in range(options.max_stages + 1):
             collided = out_all["collision"].to_numpy()
-            final = collided.sum() >= budget.n_critical or k == options.max_stages
-            if collided.sum() >= budget.n_critical:
+            n_hits = int(collided.sum())
+            final = n_hits >= budget.n_critical or k == options.max_stages
+            if n_hits >= budget.n_critical or (final and n_hits >= MIN_CRITICAL_COLLISIONS):
                 # p restricted to the failure set: collisions drawn by their deterministic-mixture weight
                 idx_c = np.flatnonzero(collided)
                 log_w = log_p_all[idx_c] - _log_mixture(proposals, X_all[idx_c])
@@ -481,10 +493,13 @@ class Assessor:
         return q, budget.n_is - used
 
     def _defensive(self, density: Density, critical: np.ndarray, options: Adaptive) -> Density:
-        components = [self.importance_density(critical)]
-        shares = [options.kde_share]
+        kde = self.importance_density(critical)
+        components, shares = [kde], [options.kde_share]
         if options.wide_share > 0:
-            components.append(self.importance_density(critical, bandwidth_factor=options.wide_factor))
+            # the same kernel centres, wider; reuse the fitted bandwidth where the density exposes it
+            h = getattr(kde, "loo_bandwidth_", None)
+            extra = {"bandwidth": float(h)} if h is not None and self.importance_density is default_importance_density else {}
+            components.append(self.importance_density(critical, bandwidth_factor=options.wide_factor, **extra))
             shares.append(options.wide_share)
         if options.p_share > 0:
             components.append(density)

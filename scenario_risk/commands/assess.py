@@ -1,0 +1,205 @@
+"""`scenario-risk assess`: fit an exposure density on cut-in data and estimate the FSM's collision probability."""
+
+from __future__ import annotations
+
+import argparse
+import contextlib
+import json
+import math
+import os
+import shutil
+import sys
+import tempfile
+import time
+import warnings
+from pathlib import Path
+
+from scenario_risk.errors import InputError
+
+DENSITIES = ("kde", "nf")
+RUNS_FILE, SUMMARY_FILE, PLOT_FILE = "runs.parquet", "summary.json", "assessment.png"
+
+
+def _count(text: str) -> int:
+    try:
+        value = int(float(text)) if any(c in text.lower() for c in "e.") else int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a whole number, got {text!r}") from None
+    if value < 1 or (("e" in text.lower() or "." in text) and float(text) != value):
+        raise argparse.ArgumentTypeError(f"expected a whole number >= 1, got {text!r}")
+    return value
+
+
+def _bootstraps(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a whole number, got {text!r}") from None
+    if value < 0:
+        raise argparse.ArgumentTypeError(f"expected a number >= 0, got {text!r}")
+    return value
+
+
+def register(subparsers) -> None:
+    p = subparsers.add_parser(
+        "assess",
+        help="fit a density on cut-in data and estimate P(collision) of the FSM (crude MC + importance sampling)",
+        description="Fit an exposure density (KDE or normalizing flow) on a cut-in parameter table (the bundled "
+        "synthetic set by default), simulate the FSM over it with crude Monte Carlo and importance sampling, and "
+        "report the collision probability with its uncertainty.",
+    )
+    p.add_argument("--data", type=Path, default=None, help="parameter table, .csv or .parquet (default: bundled)")
+    p.add_argument("--density", choices=DENSITIES, default="kde", help="exposure density (default kde)")
+    p.add_argument("--method", choices=("adaptive", "paper"), default="adaptive",
+                   help="adaptive (default): staged, defensive IS; paper: the study's one-stage procedure")
+    p.add_argument("--n-mc", type=_count, default=10_000, help="crude Monte Carlo runs (default 10000)")
+    p.add_argument("--n-critical", type=_count, default=200, help="critical runs for the IS density (default 200)")
+    p.add_argument("--n-is", type=_count, default=10_000, help="importance-sampling runs (default 10000)")
+    p.add_argument("--bootstrap", type=_bootstraps, default=0, metavar="B",
+                   help="refit the density on B bootstrap resamples of the data (data uncertainty; default 0)")
+    p.add_argument("--seed", type=int, default=0, help="seed of every draw (default 0)")
+    p.add_argument("--out", type=Path, default=None,
+                   help=f"folder for {RUNS_FILE} (every run), {SUMMARY_FILE} and {PLOT_FILE}")
+    p.add_argument("--json", action="store_true", help="print the summary as one JSON object")
+    p.add_argument("--quiet", action="store_true", help="no progress bars on stderr")
+    p.set_defaults(func=run)
+
+
+def _check_out(out: Path | None) -> None:
+    if out is None:
+        return
+    if out.exists() and not out.is_dir():
+        raise InputError(f"--out {out}: exists and is not a folder")
+    parent = out if out.exists() else next((a for a in out.absolute().parents if a.exists()), None)
+    if parent is None or not os.access(parent, os.W_OK):
+        raise InputError(f"--out {out}: cannot write there")
+
+
+def _load(path: Path | None):
+    from envs.params import PARAM_NAMES
+    from scenario_risk.data import bundled, load
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        df = bundled() if path is None else load(path)
+    missing = [c for c in PARAM_NAMES if c not in df.columns]
+    if missing:
+        raise InputError(f"{path}: missing column {', '.join(missing)}: assess needs all of {', '.join(PARAM_NAMES)}")
+    return df[list(PARAM_NAMES)].to_numpy(dtype=float)
+
+
+def _fitter(kind: str, seed: int):
+    if kind == "kde":
+        from scenario_risk.density.kde import KDE
+
+        return lambda X: KDE().fit(X)
+    from scenario_risk.density.flow import NormalizingFlow
+
+    return lambda X: NormalizingFlow(seed=seed).fit(X)
+
+
+def run(args: argparse.Namespace) -> int:
+    from scenario_risk.assessor import Assessor, ImportanceSampling, RiskWarning
+
+    t_start = time.perf_counter()
+    try:
+        ImportanceSampling(args.n_mc, args.n_critical, args.n_is)
+    except ValueError as exc:
+        raise InputError(str(exc).replace("n_critical", "--n-critical").replace("n_mc", "--n-mc")) from None
+    _check_out(args.out)
+    X = _load(args.data)
+    progress = not args.quiet
+    say = (lambda msg: print(msg, file=sys.stderr)) if progress else (lambda msg: None)
+
+    fit = _fitter(args.density, args.seed)
+    say(f"fitting {args.density} on {len(X)} cut-ins ...")
+    t0 = time.perf_counter()
+    density = fit(X)
+    t_fit = time.perf_counter() - t0
+
+    assessor = Assessor(progress=progress)
+    t0 = time.perf_counter()
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RiskWarning)  # they are in the summary
+        est = assessor.estimate(
+            density, method=args.method, n_mc=args.n_mc, n_critical=args.n_critical, n_is=args.n_is,
+            seed=args.seed, n_bootstrap=args.bootstrap, data=X if args.bootstrap else None,
+            refit=fit if args.bootstrap else None,
+        )
+    t_est = time.perf_counter() - t0
+
+    summary = est.to_dict()
+    summary.update({
+        "density": args.density,
+        "data": "bundled" if args.data is None else str(args.data),
+        "n_data": int(len(X)),
+        "fit_seconds": round(t_fit, 3),
+        "estimate_seconds": round(t_est, 3),
+    })
+    if args.data is None:
+        from scenario_risk.data import SyntheticWorld
+
+        world = SyntheticWorld()
+        summary["true_probability"] = world.true_probability
+        summary["true_std_error"] = world.true_std_error
+    if args.out is not None:
+        summary["files"] = {k: str(args.out / f) for k, f in
+                            (("runs", RUNS_FILE), ("summary", SUMMARY_FILE), ("plot", PLOT_FILE))}
+        _write(args.out, est, summary, args)
+    summary["seconds"] = round(time.perf_counter() - t_start, 3)
+
+    if args.json:
+        print(json.dumps(summary, allow_nan=False, default=_json_default))
+    else:
+        print(_text(est, summary, args))
+    return 0
+
+
+def _json_default(x):
+    if isinstance(x, float) and not math.isfinite(x):
+        return None
+    if hasattr(x, "item"):
+        return x.item()
+    raise TypeError(f"not JSON serialisable: {type(x).__name__}")
+
+
+def _text(est, summary: dict, args) -> str:
+    lines = [f"data: {summary['data']} ({summary['n_data']} cut-ins); density: {args.density} "
+             f"(fitted in {summary['fit_seconds']:.1f} s); estimated in {summary['estimate_seconds']:.1f} s",
+             est.summary()]
+    if "true_probability" in summary:
+        lines.append(f"  true P of the synthetic world behind the bundled data: {summary['true_probability']:.4g} "
+                     f"(std. error {summary['true_std_error']:.2g}); the estimate is under the fitted density")
+    if "files" in summary:
+        f = summary["files"]
+        lines.append(f"  wrote {f['runs']}, {f['summary']}; plot of the runs and weights: {f['plot']}")
+    return "\n".join(lines)
+
+
+def _write(out: Path, est, summary: dict, args) -> None:
+    """Build every file in a temporary folder next to out, then move them in: nothing half-written is left."""
+    from scenario_risk.plots import plot_assessment
+
+    out = out.absolute()
+    out.parent.mkdir(parents=True, exist_ok=True)
+    tmp = Path(tempfile.mkdtemp(prefix=f".{out.name}.", suffix=".tmp", dir=out.parent))
+    try:
+        runs = est.runs.copy()
+        runs.to_parquet(tmp / RUNS_FILE, index=False)
+        title = (f"{args.density}, {est.method}: P = {est.probability:.3g} "
+                 f"[{est.ci[0]:.3g}, {est.ci[1]:.3g}] (95 %)")
+        fig = plot_assessment(runs, title=title)
+        fig.savefig(tmp / PLOT_FILE, dpi=110)
+        (tmp / SUMMARY_FILE).write_text(json.dumps(summary, indent=2, allow_nan=False, default=_json_default) + "\n",
+                                        encoding="utf-8")
+        umask = os.umask(0)
+        os.umask(umask)
+        os.chmod(tmp, 0o777 & ~umask)  # mkdtemp makes it private; the result folder is an ordinary one
+        if not out.exists():
+            os.rename(tmp, out)
+            return
+        for name in (RUNS_FILE, PLOT_FILE, SUMMARY_FILE):  # summary last: its presence marks a complete set
+            os.replace(tmp / name, out / name)
+    finally:
+        with contextlib.suppress(FileNotFoundError):
+            shutil.rmtree(tmp)
