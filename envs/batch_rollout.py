@@ -32,7 +32,7 @@ def rollout(X, controller: Any = "fsm", chunk_size: int = DEFAULT_CHUNK) -> dict
     if isinstance(controller, str) and controller != "fsm":
         raise ValueError(f"unknown controller {controller!r}: use 'fsm' or a batched policy with act(obs)")
     for start in range(0, n, chunk_size):
-        chunk = validate(X[start : start + chunk_size] if np.ndim(X) > 1 else X)
+        chunk = validate(X[start : start + chunk_size] if np.ndim(X) > 1 else X, copy=False)
         sl = slice(start, start + len(chunk))
         if isinstance(controller, str):
             rollout_batch(chunk, out["collision"][sl], out["min_ttc"][sl], out["impact_speed"][sl])

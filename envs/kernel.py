@@ -112,30 +112,41 @@ def step_batch(
         write_observation(obs[i], s[X_E], s[V_E], s[A_E], s[X_C], s[Y_C], s[U_C], s[VY])
 
 
+@njit(cache=True)
+def _rollout_run(params: np.ndarray, state: np.ndarray) -> None:
+    """Run the FSM on one parameter row to the end, in the state row given."""
+    reset_run(state, params)
+    reaction_s, dec = TAU_S, 0.0
+    while state[DONE] == 0.0:
+        rel_x = state[X_C] - state[X_E]
+        accel, reaction_s, dec = fsm_decide(
+            abs(rel_x) - LENGTH_M,
+            abs(state[Y_C]) - WIDTH_M,
+            rel_x,
+            state[V_E],
+            state[U_C],
+            current_lateral_speed(state[Y_C], state[VY]),
+            state[A_E],
+            reaction_s,
+            dec,
+        )
+        _record_step(state, accel, True)
+
+
+_BLOCK = 256  # rows per parallel task: one scratch state per task, not per row
+
+
 @njit(cache=True, parallel=True)
 def rollout_batch(params: np.ndarray, collided: np.ndarray, min_ttc: np.ndarray, impact: np.ndarray) -> None:
     """Run the FSM on every parameter row (n, 4) to the end; writes the (n,) outcomes."""
-    for i in prange(params.shape[0]):
+    n = params.shape[0]
+    for b in prange((n + _BLOCK - 1) // _BLOCK):
         state = np.empty(N_STATE)
-        reset_run(state, params[i])
-        reaction_s, dec = TAU_S, 0.0
-        while state[DONE] == 0.0:
-            rel_x = state[X_C] - state[X_E]
-            accel, reaction_s, dec = fsm_decide(
-                abs(rel_x) - LENGTH_M,
-                abs(state[Y_C]) - WIDTH_M,
-                rel_x,
-                state[V_E],
-                state[U_C],
-                current_lateral_speed(state[Y_C], state[VY]),
-                state[A_E],
-                reaction_s,
-                dec,
-            )
-            _record_step(state, accel, True)
-        collided[i] = state[COLLIDED] != 0.0
-        min_ttc[i] = state[MIN_TTC]
-        impact[i] = state[IMPACT]
+        for i in range(b * _BLOCK, min(n, (b + 1) * _BLOCK)):
+            _rollout_run(params[i], state)
+            collided[i] = state[COLLIDED] != 0.0
+            min_ttc[i] = state[MIN_TTC]
+            impact[i] = state[IMPACT]
 
 
 def new_state(n: int) -> np.ndarray:

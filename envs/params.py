@@ -23,13 +23,14 @@ def is_valid(X: np.ndarray) -> np.ndarray:
     return np.all(np.isfinite(X) & positive, axis=1)
 
 
-def validate(X) -> np.ndarray:
-    """Check parameter vectors and return them as float64 (n, 4); accepts one vector (4,) too.
+def validate(X, copy: bool = True) -> np.ndarray:
+    """Check parameter vectors and return them as C-contiguous float64 (n, 4); accepts one vector (4,) too.
 
-    Raises ValueError naming the first offending parameter (and row) instead of clipping.
+    Raises ValueError naming the first offending parameter (and row) instead of clipping. copy=False returns
+    X itself where it already is such an array.
     """
     try:
-        arr = np.array(X, dtype=np.float64)
+        arr = np.array(X, dtype=np.float64, order="C", copy=True if copy else None)
     except (TypeError, ValueError):
         raise ValueError(f"parameters must be numeric {PARAM_NAMES}, got {X!r}") from None
     if arr.ndim == 1:

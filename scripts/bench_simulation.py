@@ -1,0 +1,133 @@
+"""Scenarios per second of the three ways to simulate the cut-in with the FSM, measured side by side.
+
+(a) the highway-env env stepped one scenario at a time, (b) the native vector env stepped with the FSM policy,
+(c) the fused `envs.rollout`; on one random mixed parameter set (collisions and near misses). Also checks that
+(c) agrees with (a) on every vector, and runs 10^7 scenarios in chunks while recording peak memory.
+
+    python scripts/bench_simulation.py [--n 5000] [--big 10000000] [--seed 0]
+"""
+
+from __future__ import annotations
+
+import argparse
+import resource
+import subprocess
+import sys
+import time
+import tracemalloc
+
+import gymnasium
+import numpy as np
+
+import envs
+from envs.fsm import FSM
+
+
+def mixed_cutins(rng: np.random.Generator, n: int, block: int = 1_000_000) -> np.ndarray:
+    """n valid cut-ins (n, 4), filled block by block so that a large set costs no more than its own memory."""
+    X = np.empty((n, 4))
+    for start in range(0, n, block):
+        m = min(block, n - start)
+        ego = rng.uniform(8.0, 40.0, m)
+        X[start : start + m, 0] = ego
+        X[start : start + m, 1] = np.clip(ego + rng.normal(-3.0, 6.0, m), 0.0, None)
+        X[start : start + m, 2] = rng.uniform(0.15, 2.5, m)
+        X[start : start + m, 3] = rng.uniform(0.5, 60.0, m)
+    return X
+
+
+def max_relative_difference(a: np.ndarray, b: np.ndarray) -> float:
+    same = a == b  # equal infinities included
+    return float(np.max(np.abs(a[~same] - b[~same]) / np.abs(b[~same]), initial=0.0))
+
+
+def single_env(X: np.ndarray) -> dict[str, np.ndarray]:
+    env = gymnasium.make("scenario_risk/CutIn-v0")
+    policy = FSM()
+    out = {"collision": [], "min_ttc": [], "impact_speed": []}
+    for params in X:
+        obs, info = env.reset(options={"params": params})
+        policy.reset(1)
+        terminated = truncated = False
+        while not (terminated or truncated):
+            obs, _, terminated, truncated, info = env.step(policy.act(obs)[0])
+        for key in out:
+            out[key].append(info[key])
+    return {key: np.array(v) for key, v in out.items()}
+
+
+def vector_env(X: np.ndarray) -> dict[str, np.ndarray]:
+    venv = gymnasium.make_vec("scenario_risk/CutIn-v0", num_envs=len(X), vectorization_mode="vector_entry_point")
+    policy = FSM()
+    obs, info = venv.reset(options={"params": X})
+    policy.reset(len(X))
+    done = np.zeros(len(X), dtype=bool)
+    while not done.all():
+        obs, _, terminated, truncated, info = venv.step(policy.act(obs))
+        done = terminated | truncated
+    return {key: info[key] for key in ("collision", "min_ttc", "impact_speed")}
+
+
+def timed(fn, X, repeat: int = 1):
+    best, out = np.inf, None
+    for _ in range(repeat):
+        t0 = time.perf_counter()
+        out = fn(X)
+        best = min(best, time.perf_counter() - t0)
+    return len(X) / best, out
+
+
+def first_call_cost() -> float:
+    """Seconds for `import envs` plus a first rollout in a fresh process (compiled code from numba's cache)."""
+    code = "import time; t=time.perf_counter(); import envs; envs.rollout([[30,20,.8,12]]); print(time.perf_counter()-t)"
+    return float(subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout)
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--n", type=int, default=5000, help="scenarios in the side-by-side set")
+    parser.add_argument("--big", type=int, default=10_000_000, help="scenarios in the chunked run (0: skip)")
+    parser.add_argument("--seed", type=int, default=0)
+    args = parser.parse_args()
+
+    X = mixed_cutins(np.random.default_rng(args.seed), args.n)
+    envs.rollout(X[:10])  # load the compiled kernel before timing
+    rate_c, fast = timed(envs.rollout, X, repeat=5)
+    rate_b, vec = timed(vector_env, X, repeat=3)
+    rate_a, ref = timed(single_env, X)
+
+    same_flag = np.array_equal(fast["collision"], ref["collision"])
+    rel = {k: max_relative_difference(fast[k], ref[k]) for k in ("min_ttc", "impact_speed")}
+    vec_exact = all(np.array_equal(fast[k], vec[k]) for k in fast)
+
+    print(f"{args.n} mixed cut-ins: {fast['collision'].sum()} collisions, "
+          f"{np.sum(~fast['collision'] & (fast['min_ttc'] < 1.0))} near misses (min TTC < 1 s)")
+    print()
+    print(f"{'simulator':<44}{'scenarios/s':>14}{'x (a)':>10}")
+    print(f"{'(a) highway-env env, one at a time, FSM':<44}{rate_a:>14,.0f}{1.0:>10.1f}")
+    print(f"{'(b) vector env stepped with FSM policy':<44}{rate_b:>14,.0f}{rate_b / rate_a:>10.1f}")
+    print(f"{'(c) envs.rollout (fused)':<44}{rate_c:>14,.0f}{rate_c / rate_a:>10.1f}")
+    print()
+    print(f"agreement (c) vs (a): same collision flag on all {args.n}: {same_flag}; "
+          f"max relative difference min_ttc {rel['min_ttc']:.2e}, impact_speed {rel['impact_speed']:.2e}")
+    print(f"(b) equals (c) exactly: {vec_exact}")
+
+    if args.big:
+        rng = np.random.default_rng(args.seed + 1)
+        Xbig = mixed_cutins(rng, args.big)
+        tracemalloc.start()
+        t0 = time.perf_counter()
+        big = envs.rollout(Xbig)
+        dt = time.perf_counter() - t0
+        _, rollout_peak = tracemalloc.get_traced_memory()
+        tracemalloc.stop()
+        peak_mb = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+        print(f"{args.big:,} scenarios in chunks of {envs.batch_rollout.DEFAULT_CHUNK:,}: {dt:.1f} s "
+              f"({args.big / dt:,.0f} /s), {big['collision'].mean():.4f} collide; allocated by rollout "
+              f"{rollout_peak / 2**20:,.0f} MB (its outputs included); peak memory of the whole process "
+              f"{peak_mb:,.0f} MB, the {Xbig.nbytes / 2**20:,.0f} MB of parameters included")
+    print(f"first call in a fresh process (import + cached compiled kernel): {first_call_cost():.2f} s")
+
+
+if __name__ == "__main__":
+    main()
