@@ -122,7 +122,8 @@ def test_effective_sample_size():
 def test_weighted_subset_distinct_and_proportional_first_pick():
     rng = np.random.default_rng(8)
     w = np.array([1.0, 2.0, 7.0, 0.0])
-    idx = sampling.weighted_subset(np.log(w), 3, rng)
+    with np.errstate(divide="ignore"):
+        idx = sampling.weighted_subset(np.log(w), 3, rng)
     assert sorted(idx) == [0, 1, 2]  # weight 0 never chosen while positive weights remain
     firsts = np.bincount([sampling.weighted_subset(np.log(w[:3]), 1, rng)[0] for _ in range(4000)], minlength=3)
     assert firsts / 4000 == pytest.approx(w[:3] / 10, abs=0.03)
