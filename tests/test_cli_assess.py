@@ -1,0 +1,106 @@
+"""`scenario-risk assess`: outputs, JSON, and bad input (exit 2, one line, no traceback, nothing written)."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+
+import pandas as pd
+import pytest
+
+from scenario_risk.cli import main
+
+SMALL = ["--n-mc", "2000", "--n-critical", "50", "--n-is", "2000", "--quiet"]
+
+
+@pytest.fixture(scope="module")
+def table(tmp_path_factory):
+    from scenario_risk.data import SyntheticWorld
+
+    X = SyntheticWorld().sample(600, rng=0)
+    path = tmp_path_factory.mktemp("data") / "cutins.parquet"
+    pd.DataFrame(X, columns=["ego_speed", "cutin_speed", "lateral_speed", "distance"]).to_parquet(path)
+    return path
+
+
+def run_cli(argv, capsys):
+    try:
+        rc = main(["assess", *argv])
+    except SystemExit as exc:  # argparse errors
+        rc = exc.code
+    out, err = capsys.readouterr()
+    return rc, out, err
+
+
+def test_json_and_files(table, tmp_path, capsys):
+    out_dir = tmp_path / "result"
+    rc, out, err = run_cli(["--data", str(table), *SMALL, "--json", "--out", str(out_dir)], capsys)
+    assert rc == 0, err
+    summary = json.loads(out)
+    for key in ("probability", "std_error", "ci_low", "ci_high", "n_mc", "n_is", "pareto_k", "collisions_is"):
+        assert key in summary
+    assert summary["n_mc"] == 2000 and summary["ci_low"] <= summary["probability"] <= summary["ci_high"]
+    assert summary["density"] == "kde" and "true_probability" not in summary
+    assert sorted(p.name for p in out_dir.iterdir()) == ["assessment.png", "runs.parquet", "summary.json"]
+    runs = pd.read_parquet(out_dir / "runs.parquet")
+    assert len(runs) == summary["n_simulations"] == 4000
+    assert {"stage", "ego_speed", "distance", "collision", "min_ttc", "impact_speed", "weight"} <= set(runs)
+    assert json.loads((out_dir / "summary.json").read_text())["probability"] == summary["probability"]
+    assert [p.name for p in tmp_path.iterdir()] == ["result"]  # no temporary folder left behind
+    # a second run into the existing folder replaces the files
+    rc, out, _ = run_cli(["--data", str(table), *SMALL, "--seed", "1", "--json", "--out", str(out_dir)], capsys)
+    assert rc == 0 and json.loads((out_dir / "summary.json").read_text())["seed"] == 1
+    assert [p.name for p in tmp_path.iterdir()] == ["result"]
+
+
+def test_readable_summary_paper_method(table, capsys):
+    rc, out, _ = run_cli(["--data", str(table), *SMALL, "--method", "paper"], capsys)
+    assert rc == 0
+    assert "P(collision) =" in out and "method paper" in out and "crude MC:" in out
+
+
+def test_bundled_data_prints_the_true_probability(capsys):
+    rc, out, err = run_cli([*SMALL, "--json"], capsys)
+    assert rc == 0, err
+    summary = json.loads(out)
+    assert summary["data"] == "bundled" and summary["n_data"] == 2916
+    assert summary["true_probability"] == pytest.approx(1.9e-3, rel=0.05)
+
+
+@pytest.mark.parametrize(
+    "argv, needle",
+    [
+        (["--data", "/no/such/file.csv"], "no such file"),
+        (["--data", "{bad_column}"], "lateral_speed"),
+        (["--n-mc", "100", "--n-critical", "200"], "must not exceed"),
+        (["--n-mc", "0"], "--n-mc"),
+        (["--n-is", "-5"], "--n-is"),
+        (["--n-critical", "abc"], "--n-critical"),
+        (["--density", "gmm"], "--density"),
+        (["--bootstrap", "-1"], "--bootstrap"),
+    ],
+)
+def test_bad_input_exit_2_one_line_nothing_written(argv, needle, tmp_path, capsys):
+    bad = tmp_path / "bad.csv"
+    bad.write_text("ego_speed,cutin_speed,lat_speed,distance\n25,20,0.8,10\n")
+    argv = [a.replace("{bad_column}", str(bad)) for a in argv]
+    out_dir = tmp_path / "out"
+    rc, out, err = run_cli([*argv, "--out", str(out_dir), "--quiet"], capsys)
+    assert rc == 2
+    assert len(err.strip().splitlines()) == 1 and needle in err and "Traceback" not in err
+    assert not out_dir.exists() and sorted(p.name for p in tmp_path.iterdir()) == ["bad.csv"]
+
+
+def test_out_is_a_file_is_refused(table, tmp_path, capsys):
+    f = tmp_path / "taken"
+    f.write_text("x")
+    rc, _, err = run_cli(["--data", str(table), *SMALL, "--out", str(f)], capsys)
+    assert rc == 2 and "not a folder" in err and f.read_text() == "x"
+
+
+def test_console_entry_point_bad_input():
+    proc = subprocess.run([sys.executable, "-m", "scenario_risk", "assess", "--n-mc", "10", "--n-critical", "20"],
+                          capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 2
+    assert proc.stderr.strip().count("\n") == 0 and "--n-critical" in proc.stderr and proc.stdout == ""
