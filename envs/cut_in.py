@@ -157,9 +157,9 @@ class CutInEnv(AbstractEnv):
                 "policy_frequency": round(1 / DT_S),  # [Hz]: one decision per simulation step
                 "early_termination": True,
                 "screen_width": 900,  # [px]
-                "screen_height": 160,  # [px]
-                "centering_position": [0.3, 0.5],
-                "scaling": 7.0,  # [px/m]
+                "screen_height": 110,  # [px]
+                "centering_position": [0.35, 0.35],
+                "scaling": 9.0,  # [px/m]
                 "show_trajectories": False,
             }
         )

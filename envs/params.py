@@ -53,5 +53,5 @@ def validate(X, copy: bool = True) -> np.ndarray:
             else:
                 continue
             where = f" (row {row})" if arr.shape[0] > 1 else ""
-            raise ValueError(f"{name}{where} {problem} [{PARAM_UNITS[name]}], got {value!r}")
+            raise ValueError(f"{name}{where} {problem} [{PARAM_UNITS[name]}], got {float(value)!r}")
     return arr
