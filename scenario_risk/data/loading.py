@@ -9,6 +9,7 @@ Row numbers in messages count data rows from 1 (for a CSV file, data row r is on
 
 from __future__ import annotations
 
+import csv
 import os
 import warnings
 from pathlib import Path
@@ -45,9 +46,18 @@ def _read(path: Path) -> pd.DataFrame:
         raise InputError(f"{path}: empty file (expected a header with columns {', '.join(PARAM_NAMES)})")
     try:
         if suffix == ".csv":
+            with open(path, newline="", encoding="utf-8") as f:
+                header = next(csv.reader(f), [])
+            seen = set()
+            for name in (h.strip() for h in header):
+                if name in seen:
+                    raise InputError(f"{path}: column {name} appears more than once")
+                seen.add(name)
             # everything as text first: numeric checks below then name the offending cell
             return pd.read_csv(path, dtype=str, keep_default_na=False, skipinitialspace=True)
         return pd.read_parquet(path)
+    except InputError:
+        raise
     except (pd.errors.ParserError, pd.errors.EmptyDataError, OSError, ValueError) as exc:
         raise InputError(f"{path}: cannot read as {suffix[1:]}: {str(exc).splitlines()[0]}") from None
 
@@ -56,7 +66,7 @@ def _numeric_column(path: Path, name: str, column: pd.Series) -> np.ndarray:
     """The column as float64, or InputError at the first cell that is not a finite number."""
     if column.dtype == object or pd.api.types.is_string_dtype(column):
         text = column.astype(str).str.strip()
-        values = pd.to_numeric(text, errors="coerce").to_numpy(dtype=np.float64)
+        values = pd.to_numeric(text, errors="coerce").to_numpy(dtype=np.float64, copy=True)
         missing = text.isin(["", "nan", "NaN", "NA", "N/A", "null", "None"]).to_numpy()
         bad = np.isnan(values) & ~missing
         if bad.any():
@@ -125,7 +135,7 @@ def load(path: str | os.PathLike, *, valid_set: bool | None = None) -> pd.DataFr
     extras = [c for c in df.columns if c not in params]
     for c in extras:
         col = df[c]
-        if col.dtype == object:  # a CSV reads as text: give numeric id columns their numbers back
+        if col.dtype == object or pd.api.types.is_string_dtype(col):  # a CSV reads as text: give numeric id columns their numbers back
             numbers = pd.to_numeric(col, errors="coerce")
             col = numbers if not numbers.isna().any() else col
         out[c] = col.to_numpy()
