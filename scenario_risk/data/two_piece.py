@@ -47,7 +47,7 @@ def _t_entropy(df: float) -> float:
 class TwoPiece:
     """Two-piece Student-t law; `mode` is a location, the scales are in the same unit as the variable.
 
-    >>> d = TwoPiece(0.0, 1.0, 1.0)   # both halves normal with the same scale: the standard normal
+    >>> d = TwoPiece(1.0, 1.0)   # both halves normal with the same scale: the standard normal
     >>> round(float(d.log_prob(np.array([0.0]), 0.0)[0]), 6)
     -0.918939
     """
