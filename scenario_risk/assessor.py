@@ -88,6 +88,7 @@ class Adaptive:
     wide_share: float = 0.15  # ... of the same KDE with an inflated bandwidth
     wide_factor: float = 3.0  # bandwidth inflation of the wide component (reaches further: faster stages)
     p_share: float = 0.05  # ... of the exposure density itself (bounds every weight by 1 / p_share)
+    final_factor: int = 1  # the final density is fitted on up to final_factor * n_critical weighted collisions
 
     def __post_init__(self) -> None:
         if not 0 < self.stage_fraction <= 0.5 / max(self.max_stages, 1):
@@ -464,7 +465,7 @@ class Assessor:
                 # p restricted to the failure set: collisions drawn by their deterministic-mixture weight
                 idx_c = np.flatnonzero(collided)
                 log_w = log_p_all[idx_c] - _log_mixture(proposals, X_all[idx_c])
-                chosen = idx_c[sampling.weighted_subset(log_w, budget.n_critical, rng)]
+                chosen = idx_c[sampling.weighted_subset(log_w, options.final_factor * budget.n_critical, rng)]
             else:
                 order = sampling.criticality_order(collided, out_all["min_ttc"])  # collisions tie: all of them
                 chosen = order[: budget.n_critical]

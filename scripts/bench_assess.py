@@ -1,0 +1,53 @@
+"""Benchmark: wall time of `scenario-risk assess` end to end (a fresh process: start-up, data, fit, 20 000 runs).
+
+    python scripts/bench_assess.py                 # kde and nf, default budget, 3 repetitions each
+    python scripts/bench_assess.py --density kde --repeat 5
+
+Targets (issue 6, a 2-core machine): kde < 10 s, nf < 60 s, start-up included. The machine's load matters: run it
+on an otherwise idle machine for figures to report.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+
+
+def time_assess(density: str, extra: list[str]) -> tuple[float, dict]:
+    with tempfile.TemporaryDirectory() as tmp:
+        cmd = [sys.executable, "-m", "scenario_risk", "assess", "--density", density, "--json", "--quiet",
+               "--out", os.path.join(tmp, "out"), *extra]
+        t0 = time.perf_counter()
+        proc = subprocess.run(cmd, capture_output=True, text=True, check=False)
+        wall = time.perf_counter() - t0
+    if proc.returncode != 0:
+        raise SystemExit(f"assess failed ({proc.returncode}): {proc.stderr.strip()}")
+    return wall, json.loads(proc.stdout)
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--density", nargs="+", default=["kde", "nf"], choices=["kde", "nf"])
+    ap.add_argument("--repeat", type=int, default=3)
+    ap.add_argument("--method", default="adaptive", choices=["adaptive", "paper"])
+    args = ap.parse_args(argv)
+    print(f"cpus: {os.cpu_count()}, load average: {os.getloadavg()[0]:.1f}")
+    for density in args.density:
+        walls, last = [], {}
+        for _ in range(args.repeat):
+            wall, last = time_assess(density, ["--method", args.method])
+            walls.append(wall)
+        print(f"{density}: wall {statistics.median(walls):.1f} s median of {args.repeat} "
+              f"(min {min(walls):.1f}, max {max(walls):.1f}); fit {last['fit_seconds']:.1f} s, "
+              f"estimate {last['estimate_seconds']:.1f} s; P = {last['probability']:.3e} +- {last['std_error']:.1e}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

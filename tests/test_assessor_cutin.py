@@ -1,0 +1,60 @@
+"""The Assessor on the cut-in with the FSM: against the synthetic world's true risk and a 10^7-run crude MC."""
+
+from __future__ import annotations
+
+import math
+import warnings
+
+import numpy as np
+import pytest
+
+from scenario_risk import Assessor
+from scenario_risk.assessor import RiskWarning
+from scenario_risk.sampling import sample_valid
+
+
+def estimate(density, method, seed=0):
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RiskWarning)
+        return Assessor().estimate(density, method=method, seed=seed)
+
+
+def z_score(a: float, se_a: float, b: float, se_b: float) -> float:
+    return (a - b) / math.sqrt(se_a**2 + se_b**2)
+
+
+@pytest.mark.parametrize("method", ["adaptive", "paper"])
+def test_true_density_gives_the_true_probability(method):
+    from scenario_risk.data import SyntheticWorld
+
+    world = SyntheticWorld()
+    e = estimate(world, method)
+    z = z_score(e.probability, e.std_error, world.true_probability, world.true_std_error)
+    print(f"{method}: {e.probability:.4e} +- {e.std_error:.1e} vs true {world.true_probability:.4e}: z = {z:+.2f}")
+    assert abs(z) < 3 and e.reliable
+
+
+def crude_monte_carlo(density, n: int, seed: int, chunk: int = 1_000_000) -> tuple[float, float]:
+    import envs
+
+    rng = np.random.default_rng(seed)
+    hits = 0
+    for start in range(0, n, chunk):
+        X, _ = sample_valid(density, min(chunk, n - start), rng, envs.is_valid)
+        hits += int(envs.rollout(X, controller="fsm")["collision"].sum())
+    p = hits / n
+    return p, math.sqrt(p * (1 - p) / n)
+
+
+@pytest.mark.slow
+def test_kde_on_bundled_data_agrees_with_ten_million_crude_runs():
+    from scenario_risk.data import bundled, parameters
+    from scenario_risk.density.kde import KDE
+
+    kde = KDE().fit(parameters(bundled()))
+    p_mc, se_mc = crude_monte_carlo(kde, 10_000_000, seed=123)
+    for method in ("adaptive", "paper"):
+        e = estimate(kde, method)
+        z = z_score(e.probability, e.std_error, p_mc, se_mc)
+        print(f"{method}: {e.probability:.4e} +- {e.std_error:.1e} vs crude 1e7 {p_mc:.4e} +- {se_mc:.1e}: z = {z:+.2f}")
+        assert abs(z) < 3
