@@ -1,7 +1,7 @@
 """Scenarios per second of the three ways to simulate the cut-in with the FSM, measured side by side.
 
 (a) the highway-env env stepped one scenario at a time, (b) the native vector env stepped with the FSM policy,
-(c) the fused `envs.rollout`; on one random mixed parameter set (collisions and near misses). Also checks that
+(c) the fused `envs.rollout`, (d) the vector env driven by a user's numpy policy; on one random mixed parameter set (collisions and near misses). Also checks that
 (c) agrees with (a) on every vector, and runs 10^7 scenarios in chunks while recording peak memory.
 
     python scripts/bench_simulation.py [--n 5000] [--big 10000000] [--seed 0]
@@ -68,6 +68,18 @@ def vector_env(X: np.ndarray) -> dict[str, np.ndarray]:
     return {key: info[key] for key in ("collision", "min_ttc", "impact_speed")}
 
 
+class NumpyIDM:
+    """A user's controller written in plain numpy: the Intelligent Driver Model on the other vehicle once it is
+    laterally close (a stand-in for "your own batched policy")."""
+
+    def act(self, obs: np.ndarray) -> np.ndarray:
+        gap, lat_gap, rel_x, v, v_lead = obs[:, 0], obs[:, 1], obs[:, 2], obs[:, 3], obs[:, 4]
+        follows = (rel_x > 0) & (lat_gap < 0.5)
+        s_star = 2.0 + v * 1.2 + v * (v - v_lead) / (2 * np.sqrt(1.5 * 2.0))
+        accel = 1.5 * (1 - (v / 36.0) ** 4 - np.where(follows, (s_star / np.maximum(gap, 0.1)) ** 2, 0.0))
+        return np.clip(accel, -8.0, 1.5)[:, None]
+
+
 def timed(fn, X, repeat: int = 1):
     best, out = np.inf, None
     for _ in range(repeat):
@@ -95,6 +107,7 @@ def main() -> None:
     rate_c, fast = timed(envs.rollout, X, repeat=5)
     rate_b, vec = timed(vector_env, X, repeat=3)
     rate_a, ref = timed(single_env, X)
+    rate_d, idm = timed(lambda X: envs.rollout(X, controller=NumpyIDM()), X, repeat=3)
 
     same_flag = np.array_equal(fast["collision"], ref["collision"])
     rel = {k: max_relative_difference(fast[k], ref[k]) for k in ("min_ttc", "impact_speed")}
@@ -107,10 +120,11 @@ def main() -> None:
     print(f"{'(a) highway-env env, one at a time, FSM':<44}{rate_a:>14,.0f}{1.0:>10.1f}")
     print(f"{'(b) vector env stepped with FSM policy':<44}{rate_b:>14,.0f}{rate_b / rate_a:>10.1f}")
     print(f"{'(c) envs.rollout (fused)':<44}{rate_c:>14,.0f}{rate_c / rate_a:>10.1f}")
+    print(f"{'(d) vector env, a numpy IDM policy (350 st.)':<44}{rate_d:>14,.0f}{rate_d / rate_a:>10.1f}")
     print()
     print(f"agreement (c) vs (a): same collision flag on all {args.n}: {same_flag}; "
           f"max relative difference min_ttc {rel['min_ttc']:.2e}, impact_speed {rel['impact_speed']:.2e}")
-    print(f"(b) equals (c) exactly: {vec_exact}")
+    print(f"(b) equals (c) exactly: {vec_exact}; (d) the IDM collides in {idm['collision'].sum()} of {args.n}")
 
     if args.big:
         rng = np.random.default_rng(args.seed + 1)
