@@ -1,0 +1,128 @@
+"""Study presets: which fractions, how many repetitions, the risk budget and the flow protocol.
+
+A preset is the whole identity of a study: the same preset, data and seed give the same table, whichever
+machine, scheduler or number of restarts produced it.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field, fields, replace
+
+import numpy as np
+
+from scenario_risk.errors import InputError
+
+__all__ = ["Preset", "PRESETS", "get_preset", "paper_fractions", "ESTIMATORS"]
+
+ESTIMATORS = ("kde", "nf")
+"""The compared density estimators: Gaussian KDE with LOO bandwidth, the study's normalizing flow."""
+
+# Flow-protocol fields a preset may override (names of scenario_risk.density.flow.FlowSettings).
+_FLOW_FIELDS = ("n_layers", "hidden_factor", "n_blocks", "dropout", "bn_momentum", "val_fraction", "lr",
+                "max_iter", "patience", "n_init", "dtype")
+
+
+def paper_fractions(n: int = 30, low: float = 0.1, high: float = 0.9237) -> tuple[float, ...]:
+    """n log-spaced fractions from low to high (the paper: 30 values, ratio 1.0826)."""
+    return tuple(float(f) for f in np.geomspace(low, high, n))
+
+
+@dataclass(frozen=True)
+class Preset:
+    """One study configuration.
+
+    fractions: shares of the data used for fitting (0 < f < 1), in increasing order; repetitions: random splits
+    per fraction; n_mc, n_critical, n_is: the risk budget (crude MC runs, critical runs, IS runs); method: the
+    Assessor's method; flow: overrides of the flow protocol (FlowSettings field -> value; empty: the study's
+    exact protocol); flow_group: repetitions whose flows train together in one batched run (part of the
+    identity: the batch shares one dropout stream); seed: the study seed every unit seed derives from;
+    max_rows: use at most this many data rows (the first ones; None: all).
+    """
+
+    name: str
+    fractions: tuple[float, ...]
+    repetitions: int
+    n_mc: int = 10_000
+    n_critical: int = 200
+    n_is: int = 10_000
+    method: str = "paper"
+    flow: tuple[tuple[str, object], ...] = ()
+    flow_group: int = 1
+    seed: int = 0
+    max_rows: int | None = None
+    estimators: tuple[str, ...] = field(default=ESTIMATORS)
+
+    def __post_init__(self) -> None:
+        f = np.asarray(self.fractions, dtype=float)
+        if f.ndim != 1 or f.size == 0 or not np.all((f > 0) & (f < 1)) or np.any(np.diff(f) <= 0):
+            raise InputError(f"preset {self.name}: fractions must be increasing values in (0, 1), got {self.fractions}")
+        for name in ("repetitions", "n_mc", "n_critical", "n_is", "flow_group"):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < 1:
+                raise InputError(f"preset {self.name}: {name} must be a positive integer, got {v!r}")
+        if self.n_critical > self.n_mc:
+            raise InputError(f"preset {self.name}: n_critical ({self.n_critical}) exceeds n_mc ({self.n_mc})")
+        if self.method not in ("paper", "adaptive"):
+            raise InputError(f"preset {self.name}: method must be 'paper' or 'adaptive', got {self.method!r}")
+        for key, _ in self.flow:
+            if key not in _FLOW_FIELDS:
+                raise InputError(f"preset {self.name}: unknown flow setting {key!r} (known: {', '.join(_FLOW_FIELDS)})")
+        bad = [e for e in self.estimators if e not in ESTIMATORS]
+        if bad or not self.estimators:
+            raise InputError(f"preset {self.name}: estimators must be among {ESTIMATORS}, got {self.estimators}")
+        if self.max_rows is not None and self.max_rows < 10:
+            raise InputError(f"preset {self.name}: max_rows must be >= 10, got {self.max_rows}")
+
+    @property
+    def n_units(self) -> int:
+        """Units of work: fractions x repetitions (each unit fits and scores every estimator)."""
+        return len(self.fractions) * self.repetitions
+
+    def flow_settings(self):
+        """The flow protocol as a FlowSettings (imports torch)."""
+        from scenario_risk.density.flow import FlowSettings
+
+        return FlowSettings(**dict(self.flow))
+
+    def identity(self) -> dict:
+        """JSON-ready description; a study folder holds results of exactly one identity."""
+        d = {f.name: getattr(self, f.name) for f in fields(self)}
+        d["fractions"] = [float(x) for x in self.fractions]
+        d["flow"] = {k: v for k, v in self.flow}
+        d["estimators"] = list(self.estimators)
+        return d
+
+    def with_(self, **changes) -> "Preset":
+        return replace(self, **changes)
+
+
+PRESETS: dict[str, Preset] = {
+    # The paper's design: 30 x 50 units, the exact flow protocol, N_MC = N_IS = 10 000, N_C = 200.
+    "paper": Preset(name="paper", fractions=paper_fractions(), repetitions=50),
+    # A few minutes on two cores: five of the paper's fractions, four repetitions, a shortened flow protocol
+    # (one initialisation, at most 1000 iterations, patience 50) and the full risk budget.
+    "quick": Preset(
+        name="quick",
+        fractions=tuple(paper_fractions()[i] for i in (0, 7, 14, 22, 29)),
+        repetitions=4,
+        flow=(("n_init", 1), ("max_iter", 1000), ("patience", 50)),
+    ),
+    # Seconds: for tests and for trying the machinery.
+    "smoke": Preset(
+        name="smoke",
+        fractions=(0.3, 0.6),
+        repetitions=2,
+        n_mc=400,
+        n_critical=20,
+        n_is=400,
+        flow=(("n_init", 1), ("max_iter", 20), ("patience", 5)),
+        max_rows=300,
+    ),
+}
+
+
+def get_preset(name: str) -> Preset:
+    try:
+        return PRESETS[name]
+    except KeyError:
+        raise InputError(f"unknown preset {name!r}; choose one of {', '.join(PRESETS)}") from None

@@ -1,0 +1,122 @@
+"""Study results on disk: one Parquet file per finished unit, the manifest, the tidy and the summary table.
+
+    DIR/study.json          the study's identity (preset, data fingerprint); a rerun must match it
+    DIR/units/f03_r017.parquet   one finished unit (one row per estimator), written atomically
+    DIR/results.parquet     the tidy table: every unit file, sorted (fraction, repetition, estimator)
+    DIR/summary.parquet     per fraction and metric: medians and IQRs per estimator, the truth, the U-test p-value
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+from scenario_risk.errors import InputError
+from scenario_risk.study import metrics
+from scenario_risk.study.units import Unit
+
+__all__ = ["StudyFolder", "METRICS", "TIMING_COLUMNS", "summarize", "fingerprint"]
+
+METRICS = {
+    "loglik_test": ("true_loglik_test", "mean held-out log-likelihood [nats]"),
+    "loglik_front": ("true_loglik_front", "mean log-likelihood on the Pareto-front test points [nats]"),
+    "probability": ("true_probability", "collision probability"),
+}
+"""metric column -> (truth column, description)."""
+
+TIMING_COLUMNS = ("fit_s", "loglik_s", "risk_s")
+"""Measured wall times [s]: the only columns that differ between two runs of the same study."""
+
+SORT = ["fraction_index", "repetition", "estimator"]
+
+
+def fingerprint(X: np.ndarray) -> str:
+    """sha256 of the data array (float64, C order)."""
+    return hashlib.sha256(np.ascontiguousarray(X, dtype=np.float64).tobytes()).hexdigest()
+
+
+def _atomic_write_bytes(path: Path, data: bytes) -> None:
+    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
+    with open(tmp, "wb") as fh:
+        fh.write(data)
+        fh.flush()
+        os.fsync(fh.fileno())
+    os.replace(tmp, path)
+
+
+def _atomic_parquet(df: pd.DataFrame, path: Path) -> None:
+    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
+    df.to_parquet(tmp, index=False)
+    os.replace(tmp, path)
+
+
+class StudyFolder:
+    """The files of one study under `root` (see the module docstring)."""
+
+    def __init__(self, root: str | os.PathLike):
+        self.root = Path(root)
+        self.units_dir = self.root / "units"
+        self.manifest = self.root / "study.json"
+        self.table = self.root / "results.parquet"
+        self.summary = self.root / "summary.parquet"
+
+    def open(self, identity: dict) -> None:
+        """Create the folder, or check that an existing one holds the same study (else InputError)."""
+        if self.manifest.exists():
+            old = json.loads(self.manifest.read_text())
+            if old != json.loads(json.dumps(identity)):
+                diff = sorted(k for k in set(old) | set(identity) if old.get(k) != json.loads(json.dumps(identity.get(k))))
+                raise InputError(f"{self.root}: holds a different study (differs in: {', '.join(diff)}); "
+                                 "choose another --out")
+        self.units_dir.mkdir(parents=True, exist_ok=True)
+        if not self.manifest.exists():
+            _atomic_write_bytes(self.manifest, json.dumps(identity, indent=2).encode())
+
+    def unit_path(self, unit: Unit) -> Path:
+        return self.units_dir / f"{unit.key}.parquet"
+
+    def done(self) -> set[Unit]:
+        """Units with a result file."""
+        out = set()
+        for p in self.units_dir.glob("f*_r*.parquet"):
+            fi, rep = p.stem[1:].split("_r")
+            out.add(Unit(int(fi), int(rep)))
+        return out
+
+    def write_unit(self, unit: Unit, rows: pd.DataFrame) -> None:
+        _atomic_parquet(rows, self.unit_path(unit))
+
+    def assemble(self) -> pd.DataFrame:
+        """The tidy table from all unit files (sorted, fresh index); written to results.parquet."""
+        files = sorted(self.units_dir.glob("f*_r*.parquet"))
+        if not files:
+            raise InputError(f"{self.root}: no finished units")
+        df = pd.concat([pd.read_parquet(p) for p in files], ignore_index=True)
+        df = df.sort_values(SORT, kind="stable").reset_index(drop=True)
+        _atomic_parquet(df, self.table)
+        return df
+
+
+def summarize(df: pd.DataFrame) -> pd.DataFrame:
+    """Per fraction and metric: median, q25, q75 and count per estimator, the truth's median, and the two-sided
+    Mann-Whitney U p-value between KDE and NF (NaN when one of them is missing)."""
+    rows = []
+    for (fi, frac), g in df.groupby(["fraction_index", "fraction"], sort=True):
+        for metric, (truth, _) in METRICS.items():
+            row = {"fraction_index": fi, "fraction": frac, "metric": metric}
+            for est in ("kde", "nf"):
+                v = g.loc[g["estimator"] == est, metric].to_numpy(dtype=float)
+                v = v[np.isfinite(v)]
+                q = np.quantile(v, [0.25, 0.5, 0.75]) if v.size else [np.nan] * 3
+                row.update({f"{est}_median": q[1], f"{est}_q25": q[0], f"{est}_q75": q[2], f"{est}_n": v.size})
+            t = g[truth].to_numpy(dtype=float)
+            row["truth_median"] = float(np.median(t)) if np.isfinite(t).any() else np.nan
+            row["p_value"] = metrics.mann_whitney(g.loc[g["estimator"] == "kde", metric],
+                                                  g.loc[g["estimator"] == "nf", metric])
+            rows.append(row)
+    return pd.DataFrame(rows)

@@ -1,0 +1,190 @@
+"""Running a study: plan the tasks, skip finished units, execute locally or on a Dask cluster, write each unit.
+
+Local (default): a pool of worker processes (`workers`, 2 here), or the calling process for workers=1.
+Distributed: `scheduler` is the address of a dask.distributed scheduler (or a `distributed.Client`); the data
+and the preset are scattered once, the same tasks run on its workers, and the results come back to this
+process, which writes every finished unit at once. A killed study loses only the tasks in flight.
+"""
+
+from __future__ import annotations
+
+import concurrent.futures as cf
+import math
+import os
+import time
+from dataclasses import dataclass
+
+import numpy as np
+import pandas as pd
+
+from scenario_risk.study.presets import Preset
+from scenario_risk.study.results import StudyFolder, fingerprint, summarize
+from scenario_risk.study.units import Context, Task, plan, run_task
+
+__all__ = ["StudyRun", "pending", "execute", "run_study"]
+
+
+@dataclass(frozen=True)
+class StudyRun:
+    """What one call did: units done before, run now, left; wall time [s]; the tables when complete."""
+
+    total: int
+    skipped: int
+    ran: int
+    wall_s: float
+    table: pd.DataFrame | None = None
+    summary: pd.DataFrame | None = None
+
+    @property
+    def complete(self) -> bool:
+        return self.skipped + self.ran == self.total
+
+
+def pending(tasks: list[Task], done: set) -> list[tuple[Task, frozenset[int]]]:
+    """Tasks with at least one unfinished unit, each with the repetitions to skip."""
+    out = []
+    for task in tasks:
+        skip = frozenset(u.repetition for u in task.units if u in done)
+        if len(skip) < len(task.units):
+            out.append((task, skip))
+    return out
+
+
+# -- local worker processes: the context travels once per worker, through the initializer
+
+_CONTEXT: Context | None = None
+
+
+def _init_worker(context: Context) -> None:
+    global _CONTEXT
+    _CONTEXT = context
+    os.environ.setdefault("OMP_NUM_THREADS", "1")
+
+
+def _run_in_worker(task: Task, skip: frozenset[int]):
+    return run_task(task, _CONTEXT, skip)
+
+
+def _progress(total: int, initial: int, enabled: bool):
+    from tqdm.auto import tqdm
+
+    return tqdm(total=total, initial=initial, unit="unit", desc="study", disable=not enabled, smoothing=0.1,
+                dynamic_ncols=True)
+
+
+def execute(
+    context: Context,
+    folder: StudyFolder,
+    *,
+    workers: int = 2,
+    scheduler=None,
+    progress: bool = True,
+    max_units: int | None = None,
+) -> tuple[int, int]:
+    """Run every unfinished unit of the study in `folder`; returns (units skipped, units run now).
+
+    max_units: stop once this many units have been written in this call (the tasks still in flight are
+    dropped, as if the study had been killed).
+    """
+    tasks = plan(context.preset)
+    done = folder.done()
+    todo = pending(tasks, done)
+    total = context.preset.n_units
+    skipped = sum(1 for t in tasks for u in t.units if u in done)
+    ran = 0
+    bar = _progress(total, skipped, progress)
+
+    def record(results) -> bool:
+        nonlocal ran
+        for unit, rows in results:
+            folder.write_unit(unit, rows)
+            ran += 1
+            bar.update(1)
+        return max_units is not None and ran >= max_units
+
+    try:
+        if not todo:
+            return skipped, 0
+        if scheduler is not None:
+            _execute_dask(context, todo, scheduler, record)
+        elif workers <= 1:
+            for task, skip in todo:
+                if record(run_task(task, context, skip)):
+                    break
+        else:
+            _execute_pool(context, todo, workers, record)
+    finally:
+        bar.close()
+    return skipped, ran
+
+
+def _execute_pool(context, todo, workers, record) -> None:
+    pool = cf.ProcessPoolExecutor(max_workers=min(workers, len(todo)), initializer=_init_worker,
+                                  initargs=(context,))
+    try:
+        futures = [pool.submit(_run_in_worker, task, skip) for task, skip in todo]
+        for fut in cf.as_completed(futures):
+            if record(fut.result()):
+                break
+    finally:
+        pool.shutdown(wait=True, cancel_futures=True)
+
+
+def _execute_dask(context, todo, scheduler, record) -> None:
+    import distributed
+
+    own = not isinstance(scheduler, distributed.Client)
+    client = distributed.Client(scheduler) if own else scheduler
+    try:
+        [ctx] = client.scatter([context], broadcast=True)
+        futures = [client.submit(run_task, task, ctx, skip, pure=False) for task, skip in todo]
+        try:
+            for fut in distributed.as_completed(futures):
+                if record(fut.result()):
+                    break
+        finally:
+            client.cancel(futures)
+    finally:
+        if own:
+            client.close()
+
+
+def run_study(
+    preset: Preset,
+    X: np.ndarray,
+    out: str | os.PathLike,
+    *,
+    world=None,
+    true_probability: float = math.nan,
+    true_std_error: float = math.nan,
+    data_name: str = "",
+    workers: int = 2,
+    scheduler=None,
+    progress: bool = True,
+    max_units: int | None = None,
+) -> StudyRun:
+    """Run (or resume) a study into `out` and, once complete, write the tidy and the summary table.
+
+    X: (n, d) data; world: the true density (log_prob) or None; true_probability / true_std_error: the true
+    collision probability where known. Figures and report: `scenario_risk.study.figures` / `.report`.
+    """
+    X = np.ascontiguousarray(X, dtype=np.float64)
+    if preset.max_rows is not None:
+        X = X[: preset.max_rows]
+    context = Context(X=X, preset=preset, world=world, true_probability=float(true_probability),
+                      true_std_error=float(true_std_error))
+    folder = StudyFolder(out)
+    identity = {"preset": preset.identity(), "data": {"name": data_name, "rows": int(X.shape[0]),
+                "sha256": fingerprint(X)}, "truth": {"known_density": world is not None,
+                "true_probability": None if math.isnan(true_probability) else float(true_probability)}}
+    folder.open(identity)
+    start = time.perf_counter()
+    skipped, ran = execute(context, folder, workers=workers, scheduler=scheduler, progress=progress,
+                           max_units=max_units)
+    wall = time.perf_counter() - start
+    table = summary = None
+    if skipped + ran == preset.n_units:
+        table = folder.assemble()
+        summary = summarize(table)
+        summary.to_parquet(folder.summary, index=False)
+    return StudyRun(total=preset.n_units, skipped=skipped, ran=ran, wall_s=wall, table=table, summary=summary)
