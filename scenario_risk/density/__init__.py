@@ -1,0 +1,22 @@
+"""Density estimators behind one protocol: ``fit(X) -> self``, ``log_prob(X) -> (n,)``, ``sample(n, rng)``.
+
+`KDE` (leave-one-out Gaussian KDE) and `NormalizingFlow` (the study's masked autoregressive flow); `fit_flows`
+fits many flows in one batched run. The flow module (and torch) is imported on first use only.
+"""
+
+from __future__ import annotations
+
+import importlib
+
+from scenario_risk.density.base import DensityEstimator
+from scenario_risk.density.kde import KDE
+
+__all__ = ["DensityEstimator", "KDE", "NormalizingFlow", "FlowSettings", "fit_flows"]
+
+_LAZY = {"NormalizingFlow", "FlowSettings", "fit_flows"}
+
+
+def __getattr__(name: str):
+    if name in _LAZY:
+        return getattr(importlib.import_module("scenario_risk.density.flow"), name)
+    raise AttributeError(f"module 'scenario_risk.density' has no attribute {name!r}")
