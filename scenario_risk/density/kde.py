@@ -60,8 +60,7 @@ def loo_bracket(n: int, d: int) -> tuple[float, float]:
     return max(1e-3, 0.2 * h_s), max(1.0, 5.0 * h_s)
 
 
-@numba.njit(cache=True, parallel=True, error_model="numpy")
-def _nearest_sqdist(Z: np.ndarray) -> np.ndarray:  # pragma: no cover - compiled
+def _nearest_sqdist(Z: np.ndarray) -> np.ndarray:
     """min_{j != i} |z_i - z_j|^2 for every row i; (n,)."""
     n, d = Z.shape
     out = np.empty(n)
@@ -80,8 +79,7 @@ def _nearest_sqdist(Z: np.ndarray) -> np.ndarray:  # pragma: no cover - compiled
     return out
 
 
-@numba.njit(cache=True, parallel=True, error_model="numpy")
-def _loo_moments(Z: np.ndarray, dmin: np.ndarray, beta: float) -> np.ndarray:  # pragma: no cover - compiled
+def _loo_moments(Z: np.ndarray, dmin: np.ndarray, beta: float) -> np.ndarray:
     """Per row i, with weights w_ij = exp(-beta (D_ij - dmin_i)) over j != i and D the squared distance:
     columns [log sum_j w_ij, E_w[D_ij], Var_w[D_ij]]; (n, 3)."""
     n, d = Z.shape
@@ -112,8 +110,7 @@ def _loo_moments(Z: np.ndarray, dmin: np.ndarray, beta: float) -> np.ndarray:  #
     return out
 
 
-@numba.njit(cache=True, parallel=True, error_model="numpy")
-def _log_sum_kernel(Q: np.ndarray, Z: np.ndarray, beta: float) -> np.ndarray:  # pragma: no cover - compiled
+def _log_sum_kernel(Q: np.ndarray, Z: np.ndarray, beta: float) -> np.ndarray:
     """log sum_j exp(-beta |q_i - z_j|^2) for every query row; (m,). One streaming pass, O(1) extra memory."""
     m, d = Q.shape
     n = Z.shape[0]
@@ -138,11 +135,26 @@ def _log_sum_kernel(Q: np.ndarray, Z: np.ndarray, beta: float) -> np.ndarray:  #
     return out
 
 
+# Each kernel in a serial and a threaded build: thread start-up and barrier costs dominate small problems (the
+# importance density's 200-point fits), threads pay off from about a million point pairs.
+_PAIRS_PARALLEL = 1_000_000
+_kernels = {}
+for _f in (_nearest_sqdist, _loo_moments, _log_sum_kernel):
+    _kernels[_f.__name__] = (
+        numba.njit(cache=True, error_model="numpy")(_f),
+        numba.njit(cache=True, parallel=True, error_model="numpy")(_f),
+    )
+
+
+def _kernel(name: str, pairs: int):
+    return _kernels[name][pairs >= _PAIRS_PARALLEL]
+
+
 def _loo_at(Z: np.ndarray, dmin: np.ndarray, tau: float) -> tuple[float, float, float]:
     """LOO log-likelihood L and its derivatives dL/dtau, d2L/dtau2 at tau = log h^2 (scaled space)."""
     n, d = Z.shape
     s = math.exp(tau)
-    mom = _loo_moments(Z, dmin, 0.5 / s)
+    mom = _kernel("_loo_moments", n * n)(Z, dmin, 0.5 / s)
     lse = mom[:, 0] - 0.5 / s * dmin
     sum_e = float(mom[:, 1].sum())
     sum_v = float(mom[:, 2].sum())
@@ -155,7 +167,7 @@ def _loo_at(Z: np.ndarray, dmin: np.ndarray, tau: float) -> tuple[float, float, 
 def loo_log_likelihood(Z: np.ndarray, h: float) -> float:
     """sum_i log( 1/(n-1) sum_{j != i} N(z_i; z_j, h^2 I) ) in nats, for scaled samples Z (n, d) and h > 0."""
     Z = np.ascontiguousarray(Z, dtype=np.float64)
-    return _loo_at(Z, _nearest_sqdist(Z), 2.0 * math.log(h))[0]
+    return _loo_at(Z, _kernel("_nearest_sqdist", Z.shape[0] ** 2)(Z), 2.0 * math.log(h))[0]
 
 
 def loo_bandwidth(Z: np.ndarray, *, xtol: float = 1e-10, max_iter: int = 100) -> float:
@@ -168,7 +180,7 @@ def loo_bandwidth(Z: np.ndarray, *, xtol: float = 1e-10, max_iter: int = 100) ->
     """
     Z = np.ascontiguousarray(Z, dtype=np.float64)
     n, d = Z.shape
-    dmin = _nearest_sqdist(Z)
+    dmin = _kernel("_nearest_sqdist", n * n)(Z)
     a, b = loo_bracket(n, d)
     lo, hi = 2.0 * math.log(a), 2.0 * math.log(b)
     lo_checked = hi_checked = False
@@ -214,7 +226,8 @@ def kde_log_prob(Z: np.ndarray, Q: np.ndarray, h: float, log_det_scale: float) -
     n, d = Z.shape
     if Q.shape[0] == 0:
         return np.empty(0)
-    lse = _log_sum_kernel(np.ascontiguousarray(Q), np.ascontiguousarray(Z), 0.5 / (h * h))
+    kernel = _kernel("_log_sum_kernel", Q.shape[0] * n)
+    lse = kernel(np.ascontiguousarray(Q), np.ascontiguousarray(Z), 0.5 / (h * h))
     return lse - math.log(n) - d * math.log(h) - 0.5 * d * _LOG_2PI - log_det_scale
 
 
