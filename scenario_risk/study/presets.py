@@ -97,8 +97,9 @@ class Preset:
 
 
 PRESETS: dict[str, Preset] = {
-    # The paper's design: 30 x 50 units, the exact flow protocol, N_MC = N_IS = 10 000, N_C = 200.
-    "paper": Preset(name="paper", fractions=paper_fractions(), repetitions=50),
+    # The paper's design: 30 x 50 units, the exact flow protocol, N_MC = N_IS = 10 000, N_C = 200; the flows of
+    # ten repetitions train in one batched run (about 1.7 times less CPU per flow than one at a time).
+    "paper": Preset(name="paper", fractions=paper_fractions(), repetitions=50, flow_group=10),
     # A few minutes on two cores: five of the paper's fractions, four repetitions, a shortened flow protocol
     # (one initialisation, at most 1000 iterations, patience 50) and the full risk budget.
     "quick": Preset(
@@ -106,6 +107,7 @@ PRESETS: dict[str, Preset] = {
         fractions=tuple(paper_fractions()[i] for i in (0, 7, 14, 22, 29)),
         repetitions=4,
         flow=(("n_init", 1), ("max_iter", 1000), ("patience", 50)),
+        flow_group=2,
     ),
     # Seconds: for tests and for trying the machinery.
     "smoke": Preset(

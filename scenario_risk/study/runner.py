@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import concurrent.futures as cf
 import math
+import multiprocessing as mp
 import os
 import time
 from dataclasses import dataclass
@@ -97,6 +98,8 @@ def execute(
     def record(results) -> bool:
         nonlocal ran
         for unit, rows in results:
+            if max_units is not None and ran >= max_units:
+                break  # the rest of this task is dropped, as if the study had been killed mid-task
             folder.write_unit(unit, rows)
             ran += 1
             bar.update(1)
@@ -119,8 +122,9 @@ def execute(
 
 
 def _execute_pool(context, todo, workers, record) -> None:
-    pool = cf.ProcessPoolExecutor(max_workers=min(workers, len(todo)), initializer=_init_worker,
-                                  initargs=(context,))
+    # spawn, not fork: the parent may already run OpenMP threads (torch, numba), which a fork would break
+    pool = cf.ProcessPoolExecutor(max_workers=min(workers, len(todo)), mp_context=mp.get_context("spawn"),
+                                  initializer=_init_worker, initargs=(context,))
     try:
         futures = [pool.submit(_run_in_worker, task, skip) for task, skip in todo]
         for fut in cf.as_completed(futures):

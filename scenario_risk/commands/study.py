@@ -1,0 +1,114 @@
+"""`scenario-risk study`: the KDE-versus-flow comparison over a sweep of data fractions; resumable, distributed."""
+
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+import time
+import warnings
+from pathlib import Path
+
+from scenario_risk.errors import InputError
+
+
+def _positive(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a whole number, got {text!r}") from None
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"expected a whole number >= 1, got {text!r}")
+    return value
+
+
+def register(subparsers) -> None:
+    from scenario_risk.study.presets import PRESETS
+
+    p = subparsers.add_parser(
+        "study",
+        help="compare KDE and the normalizing flow over a sweep of data fractions (resumable, Dask-ready)",
+        description="For every data fraction and repetition: a random split, KDE and NF fitted on the fitting "
+        "part, scored on the rest (held-out log-likelihood, Pareto-front log-likelihood, collision probability by "
+        "MC + IS), the truth where the density is known; then the tidy and summary tables, three figures and a "
+        "Markdown report. Every finished unit is written at once: rerun with the same --out to resume.",
+    )
+    p.add_argument("--preset", choices=list(PRESETS), required=True,
+                   help="quick: minutes; paper: the study's 30 x 50 design; smoke: seconds (tests)")
+    p.add_argument("--data", type=Path, default=None, help="parameter table, .csv or .parquet (default: bundled)")
+    p.add_argument("--out", type=Path, default=None, help="study folder (default: study-PRESET)")
+    p.add_argument("--scheduler", default=None, metavar="ADDRESS",
+                   help="run the units on this dask.distributed scheduler (e.g. tcp://host:8786)")
+    p.add_argument("--workers", type=_positive, default=min(2, os.cpu_count() or 1),
+                   help="local worker processes without --scheduler (default: 2)")
+    p.add_argument("--seed", type=int, default=None, help="study seed (default: the preset's, 0)")
+    p.add_argument("--flow-group", type=_positive, default=None,
+                   help="repetitions whose flows train in one batched run (default: the preset's)")
+    p.add_argument("--truth", choices=("auto", "synthetic", "none"), default="auto",
+                   help="known density of the data: synthetic = SyntheticWorld(); auto: synthetic for the "
+                   "bundled set, none for --data")
+    p.add_argument("--max-units", type=_positive, default=None, help="stop after this many units (resume later)")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.set_defaults(func=run)
+
+
+def _load(path: Path | None):
+    from envs.params import PARAM_NAMES
+    from scenario_risk.data import bundled, load
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        df = bundled() if path is None else load(path)
+    missing = [c for c in PARAM_NAMES if c not in df.columns]
+    if missing:
+        raise InputError(f"{path}: missing column {', '.join(missing)}: the study needs all of {', '.join(PARAM_NAMES)}")
+    return df[list(PARAM_NAMES)].to_numpy(dtype=float)
+
+
+def _check_out(out: Path) -> None:
+    if out.exists() and not out.is_dir():
+        raise InputError(f"--out {out}: exists and is not a folder")
+    parent = out if out.exists() else next((a for a in out.absolute().parents if a.exists()), None)
+    if parent is None or not os.access(parent, os.W_OK):
+        raise InputError(f"--out {out}: cannot write there")
+
+
+def run(args: argparse.Namespace) -> int:
+    import json
+
+    from scenario_risk.study import get_preset, run_study
+    from scenario_risk.study.figures import write_figures
+    from scenario_risk.study.report import write_report
+
+    preset = get_preset(args.preset)
+    if args.seed is not None:
+        preset = preset.with_(seed=args.seed)
+    if args.flow_group is not None:
+        preset = preset.with_(flow_group=args.flow_group)
+    out = args.out if args.out is not None else Path(f"study-{preset.name}")
+    _check_out(out)
+    X = _load(args.data)  # before anything is written: a bad file leaves no folder behind
+    world = None
+    true_p = true_se = float("nan")
+    if args.truth == "synthetic" or (args.truth == "auto" and args.data is None):
+        from scenario_risk.data import SyntheticWorld
+
+        world = SyntheticWorld()
+        true_p, true_se = world.true_probability, world.true_std_error
+    name = "bundled synthetic cut-ins" if args.data is None else str(args.data)
+
+    start = time.perf_counter()
+    result = run_study(preset, X, out, world=world, true_probability=true_p, true_std_error=true_se,
+                       data_name=name, workers=args.workers, scheduler=args.scheduler,
+                       progress=not args.quiet, max_units=args.max_units)
+    if not result.complete:
+        left = result.total - result.skipped - result.ran
+        print(f"study {preset.name}: {result.ran} units run, {result.skipped} were done, {left} left; "
+              f"rerun with --out {out} to resume", file=sys.stderr)
+        return 0
+    identity = json.loads((out / "study.json").read_text())
+    write_figures(result.summary, out, title=f"preset {preset.name}, {name}")
+    report = write_report(result.summary, result.table, identity, out, wall_s=time.perf_counter() - start)
+    print(f"study {preset.name}: {result.total} units ({result.ran} run now, {result.skipped} resumed) in "
+          f"{time.perf_counter() - start:.0f} s; table {out / 'results.parquet'}, report {report}")
+    return 0
