@@ -654,7 +654,8 @@ def fit_flows(
             sets); None: all in one run.
         trainer: "torch" (one batched torch model on ``device``), "numba" (a fused per-member CPU kernel with a
             hand-derived backward pass, members in parallel threads, no padding), or "auto". Both run the same model, split,
-            initialisation and protocol; only the dropout noise streams differ. Default "auto" = "torch".
+            initialisation and protocol; only the dropout noise streams differ. "auto": numba on the CPU (measured
+            much faster there: no per-operation overhead, members in parallel), torch on other devices.
 
     Returns: fitted `NormalizingFlow` objects in the order of ``datasets``. The same (datasets, seeds, settings,
     max_members, device) gives the same models.
@@ -675,7 +676,7 @@ def fit_flows(
     dev = _resolve_device(device)
     if trainer not in ("auto", "numba", "torch"):
         raise InputError(f"fit_flows trainer: expected 'auto', 'numba' or 'torch', got {trainer!r}")
-    use_numba = trainer == "numba"
+    use_numba = trainer == "numba" or trainer == "auto" and dev.type == "cpu"
     if use_numba and dev.type != "cpu":
         raise InputError(f"fit_flows: the numba trainer runs on the CPU only, device is {device!r}")
     per_run = len(data) if max_members is None else max(1, int(max_members) // settings.n_init)

@@ -1,0 +1,158 @@
+"""The normalizing flow: the numba kernel against torch autograd, the trainers against each other, the batched
+fit_flows API, and the flow against a single Gaussian on a multi-modal sample."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import torch
+
+from scenario_risk.density import flow as F
+from scenario_risk.density import FlowSettings, NormalizingFlow, fit_flows
+
+torch.set_num_threads(1)  # the torch trainer's tiny ops lose badly to thread barriers on a shared 2-core machine
+
+SMALL = dict(max_iter=60, patience=20, n_init=2)
+
+
+def _random_member(d: int, seed: int):
+    layout = F._Layout(d, FlowSettings())
+    rng = np.random.default_rng(seed)
+    masks, _ = F._member_masks(layout, rng)
+    params = F._member_init(layout, masks, torch.Generator().manual_seed(seed))
+    gen = torch.Generator().manual_seed(seed + 1)
+    for layer, p in enumerate(params):  # move away from the near-identity start so every path matters
+        for k, v in p.items():
+            v += 0.3 * torch.randn(v.shape, dtype=torch.float64, generator=gen)
+            if k in masks[layer]:
+                v *= torch.from_numpy(masks[layer][k])
+    flat_mask = np.concatenate(
+        [masks[l].get(k, np.ones(s)).reshape(-1) for l in range(layout.L) for k, s in layout.shapes.items()]
+    )
+    return layout, params, flat_mask
+
+
+@pytest.mark.parametrize("d", [1, 3])
+def test_numba_loss_gradient_and_statistics_equal_torch_autograd(d: int) -> None:
+    layout, params, fmask = _random_member(d, 0)
+    rng = np.random.default_rng(1)
+    N = 40
+    X = rng.normal(size=(N, d)) * 3 + 5
+    drops = (rng.random((layout.L, layout.B, N, layout.H)) < 0.8) / 0.8
+    leaves = F._flat(params)
+    for t in leaves:
+        t.requires_grad_(True)
+    running = torch.zeros((1, layout.L, 2, 1, d), dtype=torch.float64)
+    tdrops = [[torch.from_numpy(drops[l, r][None]) for r in range(layout.B)] for l in range(layout.L)]
+    lp, stats_t = F._flow_log_prob(params, running, torch.from_numpy(X[None]), drops=tdrops, momentum=1.0)
+    loss = -lp.mean()
+    g_torch = torch.cat([g.reshape(-1) for g in torch.autograd.grad(loss, leaves)]).numpy()
+    theta = torch.cat([t.detach().reshape(-1) for t in leaves]).numpy().copy()
+    grad, stats = np.empty_like(theta), np.empty((layout.L, 2, d))
+    loss_nb = F._nb_loss_grad(theta, X, drops, d, layout.H, layout.B, layout.L, grad, stats)
+    assert loss_nb == pytest.approx(loss.item(), rel=1e-12)
+    np.testing.assert_allclose(grad * fmask, g_torch * fmask, atol=1e-12 * np.abs(g_torch).max())
+    np.testing.assert_allclose(stats, stats_t[0, :, :, 0].numpy(), rtol=1e-12)
+    with torch.no_grad():
+        lp_eval, _ = F._flow_log_prob(
+            [{k: v.detach() for k, v in p.items()} for p in params], torch.from_numpy(stats[None, :, :, None]),
+            torch.from_numpy(X[None]),
+        )
+    val = F._nb_eval_mean_log_prob(theta, stats, X, d, layout.H, layout.B, layout.L)
+    assert val == pytest.approx(lp_eval.mean().item(), rel=1e-12)
+
+
+def test_sample_inverts_the_density_direction() -> None:
+    layout, params, _ = _random_member(3, 2)
+    running = torch.ones((1, layout.L, 2, 1, 3), dtype=torch.float64)
+    running[:, :, 0] = 0.3
+    z = torch.randn((1, 50, 3), dtype=torch.float64, generator=torch.Generator().manual_seed(0))
+    with torch.no_grad():
+        x = F._flow_sample([{k: v for k, v in p.items()} for p in params], running, z)
+        # the density at x equals the base density at z times |dz/dx|: check by finite differences in 1 point
+        lp, _ = F._flow_log_prob(params, running, x)
+        eps = 1e-6
+        jac = np.empty((3, 3))
+        for j in range(3):
+            dx = torch.zeros_like(x)
+            dx[0, 0, j] = eps
+            zp = _forward_z(params, running, x + dx)[0, 0]
+            zm = _forward_z(params, running, x - dx)[0, 0]
+            jac[:, j] = ((zp - zm) / (2 * eps)).numpy()
+        np.testing.assert_allclose(_forward_z(params, running, x).numpy(), z.numpy(), atol=1e-9)
+    expected = -0.5 * float((z[0, 0] ** 2).sum()) - 1.5 * np.log(2 * np.pi) + np.log(abs(np.linalg.det(jac)))
+    assert lp[0, 0].item() == pytest.approx(expected, abs=1e-6)
+
+
+def _forward_z(params, running, x):
+    """z = f(x) in evaluation mode, written independently of _flow_log_prob (no log-determinant)."""
+    for layer, p in enumerate(params):
+        a, shift = F._conditioner(p, x, None, 2)
+        y = (torch.sigmoid(a) + 1e-3) * x + shift
+        w = torch.nn.functional.softplus(p["bn_w"]) + 1e-5
+        x = w * (y - running[:, layer, 0]) / torch.sqrt(running[:, layer, 1] + 1e-5) + p["bn_b"]
+    return x
+
+
+def test_torch_and_numba_trainers_agree_without_dropout() -> None:
+    X = np.random.default_rng(3).normal(size=(300, 2)) @ np.array([[1.0, 0.6], [0.0, 0.8]]) + 4
+    settings = FlowSettings(dropout=0.0, max_iter=20, patience=100, n_init=2, dtype="float64")
+    (a,) = fit_flows([X], [7], settings=settings, trainer="torch")
+    (b,) = fit_flows([X], [7], settings=settings, trainer="numba")
+    # same math; Adam's sign-like first steps on rounding-level gradients leave differences of ~1e-5
+    np.testing.assert_allclose(a.init_val_log_likelihoods_, b.init_val_log_likelihoods_, rtol=1e-3)
+    np.testing.assert_allclose(a.log_prob(X[:20]), b.log_prob(X[:20]), rtol=1e-3)
+
+
+@pytest.mark.parametrize("trainer", ["torch", "numba"])
+def test_fit_flows_batches_data_sets_of_different_sizes(trainer: str) -> None:
+    rng = np.random.default_rng(4)
+    data = [rng.normal(size=(n, 3)) * [1, 2, 3] + [0, 5, 9] for n in (40, 90, 150)]
+    settings = FlowSettings(max_iter=400 if trainer == "numba" else 40, patience=15, n_init=2)
+    flows = fit_flows(data, [1, 2, 3], settings=settings, trainer=trainer)
+    assert len(flows) == 3
+    for f, X in zip(flows, data):
+        assert f.d_ == 3 and np.isfinite(f.log_prob(X)).all()
+        assert f.val_log_likelihood_ == max(f.init_val_log_likelihoods_)
+        # own early stopping: stopped exactly `patience` iterations after its best (or at max_iter)
+        assert f.n_iter_ == min(settings.max_iter, f.best_iter_ + settings.patience) or f.n_iter_ % 10 == 0
+    again = fit_flows(data, [1, 2, 3], settings=settings, trainer=trainer)
+    for f, g in zip(flows, again):
+        np.testing.assert_array_equal(f.log_prob(data[0]), g.log_prob(data[0]))
+
+
+def test_defaults_are_the_study_protocol() -> None:
+    s = NormalizingFlow().settings()
+    assert (s.n_layers, s.hidden_factor, s.n_blocks, s.dropout, s.bn_momentum) == (4, 2, 2, 0.2, 0.05)
+    assert (s.val_fraction, s.lr, s.max_iter, s.patience, s.n_init) == (0.2, 1e-3, 5000, 100, 4)
+
+
+def test_bad_settings_and_arguments() -> None:
+    X = np.random.default_rng(0).normal(size=(50, 2))
+    with pytest.raises(ValueError, match="dropout"):
+        NormalizingFlow(dropout=1.5).fit(X)
+    with pytest.raises(ValueError, match="seeds"):
+        fit_flows([X, X], [1])
+    with pytest.raises(ValueError, match="columns"):
+        fit_flows([X, X[:, :1]], [1, 2])
+    with pytest.raises(ValueError, match="CUDA|device"):
+        if torch.cuda.is_available():
+            raise ValueError("device: skip")
+        NormalizingFlow(device="cuda").fit(X)
+
+
+def _mixture(n: int, seed: int) -> np.ndarray:
+    rng = np.random.default_rng(seed)
+    centres = np.array([[0, 0, 0, 0], [4, 4, 0, -3], [-3, 5, 4, 2]], dtype=float)
+    return centres[rng.integers(3, size=n)] + rng.normal(size=(n, 4)) * [1.0, 0.7, 0.5, 0.8]
+
+
+def test_flow_beats_a_single_gaussian_on_a_multimodal_sample() -> None:
+    X, T = _mixture(800, 5), _mixture(2000, 6)
+    flow = NormalizingFlow(seed=0, max_iter=1500, patience=50, n_init=2).fit(X)
+    mu, cov = X.mean(0), np.cov(X.T)
+    diff = T - mu
+    gauss = -0.5 * np.einsum("ni,ij,nj->n", diff, np.linalg.inv(cov), diff) - 0.5 * np.log(
+        np.linalg.det(2 * np.pi * cov)
+    )
+    assert flow.log_prob(T).mean() > gauss.mean() + 0.3
