@@ -21,9 +21,9 @@ from dataclasses import dataclass
 from typing import Protocol
 
 import numpy as np
-from scipy import special, stats
+from scipy import special
 
-Z95 = float(stats.norm.ppf(0.975))  # two-sided 95 % normal quantile
+Z95 = 1.959963984540054  # two-sided 95 % normal quantile (scipy.stats is left out: slow to import)
 
 
 class Density(Protocol):
@@ -68,8 +68,8 @@ def zero_hits_upper(n: int, level: float = 0.95) -> float:
 def clopper_pearson(k: int, n: int, level: float = 0.95) -> tuple[float, float]:
     """Exact binomial interval for k hits in n trials."""
     a = 1.0 - level
-    low = 0.0 if k == 0 else float(stats.beta.ppf(a / 2, k, n - k + 1))
-    high = 1.0 if k == n else float(stats.beta.ppf(1 - a / 2, k + 1, n - k))
+    low = 0.0 if k == 0 else float(special.betaincinv(k, n - k + 1, a / 2))  # Beta quantiles
+    high = 1.0 if k == n else float(special.betaincinv(k + 1, n - k, 1 - a / 2))
     return low, high
 
 
