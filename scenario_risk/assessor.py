@@ -256,10 +256,7 @@ def _progress(total: int, desc: str, enabled: bool):
 
 def default_importance_density(X: np.ndarray, bandwidth_factor: float = 1.0, bandwidth: float | None = None) -> Density:
     """A KDE on the critical runs X (n, d): its own leave-one-out bandwidth (or the given one) times the factor."""
-    try:
-        from scenario_risk.density import KDE
-    except ImportError:  # the package's public re-export is not there yet
-        from scenario_risk.density.kde import KDE
+    from scenario_risk.density import KDE
 
     return KDE(bandwidth=bandwidth, bandwidth_factor=bandwidth_factor).fit(X)
 

@@ -9,8 +9,7 @@ from __future__ import annotations
 
 import argparse
 
-from scenario_risk import Assessor
-from scenario_risk.density.kde import KDE
+from scenario_risk import KDE, Assessor
 from scenario_risk.data import SyntheticWorld, bundled, parameters
 
 

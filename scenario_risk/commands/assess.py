@@ -90,10 +90,10 @@ def _load(path: Path | None):
 
 def _fitter(kind: str, seed: int):
     if kind == "kde":
-        from scenario_risk.density.kde import KDE
+        from scenario_risk.density import KDE
 
         return lambda X: KDE().fit(X)
-    from scenario_risk.density.flow import NormalizingFlow
+    from scenario_risk.density import NormalizingFlow
 
     return lambda X: NormalizingFlow(seed=seed).fit(X)
 
