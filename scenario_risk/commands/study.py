@@ -108,7 +108,8 @@ def run(args: argparse.Namespace) -> int:
         return 0
     identity = json.loads((out / "study.json").read_text())
     write_figures(result.summary, out, title=f"preset {preset.name}, {name}")
-    report = write_report(result.summary, result.table, identity, out, wall_s=time.perf_counter() - start)
+    report = write_report(result.summary, result.table, identity, out, wall_s=time.perf_counter() - start,
+                          call=f"{result.ran} units run, {result.skipped} resumed from earlier calls")
     print(f"study {preset.name}: {result.total} units ({result.ran} run now, {result.skipped} resumed) in "
           f"{time.perf_counter() - start:.0f} s; table {out / 'results.parquet'}, report {report}")
     return 0

@@ -1,7 +1,7 @@
 """The study's three figures, in the style of the paper: median line, IQR band, log-scaled fraction axis.
 
 KDE red, NF blue, the truth (where the density is known) black. Fractions where the Mann-Whitney U test
-separates the two estimators (p < 0.05) are marked with a small black triangle at the top.
+separates the two estimators (p < 0.05) are marked with a small black triangle at the bottom.
 """
 
 from __future__ import annotations
@@ -55,10 +55,10 @@ def plot_metric(summary: pd.DataFrame, metric: str, ax=None):
         ax.set_yscale("log")
     sig = s["p_value"].to_numpy(dtype=float) < ALPHA
     if sig.any():
-        ax.plot(x[sig], np.full(sig.sum(), 0.97), transform=ax.get_xaxis_transform(), linestyle="none",
-                marker="v", color="black", markersize=4, label=f"U test p < {ALPHA}")
+        ax.plot(x[sig], np.full(sig.sum(), 0.03), transform=ax.get_xaxis_transform(), linestyle="none",
+                marker="^", color="black", markersize=4, label=f"U test p < {ALPHA}")
     ax.set_xscale("log")
-    ticks = [t for t in (0.1, 0.15, 0.2, 0.3, 0.4, 0.5, 0.6, 0.8, 0.9) if x.min() * 0.95 <= t <= x.max() * 1.05]
+    ticks = [t for t in (0.1, 0.15, 0.2, 0.3, 0.4, 0.6, 0.9) if x.min() * 0.95 <= t <= x.max() * 1.05]
     ax.xaxis.set_major_locator(FixedLocator(ticks or list(x)))
     ax.xaxis.set_minor_locator(NullLocator())
     ax.xaxis.set_major_formatter(FuncFormatter(lambda v, _: f"{100 * v:.0f} %"))

@@ -98,7 +98,8 @@ class Preset:
 
 PRESETS: dict[str, Preset] = {
     # The paper's design: 30 x 50 units, the exact flow protocol, N_MC = N_IS = 10 000, N_C = 200; the flows of
-    # ten repetitions train in one batched run (about 1.7 times less CPU per flow than one at a time).
+    # ten repetitions go to one fit_flows call (the batched torch trainer: measured 1.6-1.8 times less CPU per
+    # flow than one at a time; the numba CPU trainer, the default on a CPU, trains members independently).
     "paper": Preset(name="paper", fractions=paper_fractions(), repetitions=50, flow_group=10),
     # A few minutes on two cores: five of the paper's fractions, four repetitions, a shortened flow protocol
     # (one initialisation, at most 1000 iterations, patience 50) and the full risk budget.

@@ -141,7 +141,8 @@ def _paper_table(summary: pd.DataFrame) -> str:
     return "\n".join(lines)
 
 
-def render(summary: pd.DataFrame, table: pd.DataFrame, identity: dict, wall_s: float | None = None) -> str:
+def render(summary: pd.DataFrame, table: pd.DataFrame, identity: dict, wall_s: float | None = None,
+           call: str = "") -> str:
     """The report as Markdown (figures referenced by their PNG names in the same folder)."""
     p = identity["preset"]
     fr = table["fraction"].unique()
@@ -159,7 +160,7 @@ def render(summary: pd.DataFrame, table: pd.DataFrame, identity: dict, wall_s: f
         "",
     ]
     if wall_s is not None:
-        lines += [f"Wall time of this call: {wall_s:.0f} s.", ""]
+        lines += [f"Wall time of this call: {wall_s:.0f} s{f' ({call})' if call else ''}.", ""]
     t = table.groupby("estimator")[["fit_s", "loglik_s", "risk_s"]].sum()
     lines += ["Compute per estimator, summed over units [s]: " + "; ".join(
         f"{e.upper()} fit {r.fit_s:.0f}, log-likelihoods {r.loglik_s:.0f}, risk {r.risk_s:.0f}"
@@ -172,12 +173,12 @@ def render(summary: pd.DataFrame, table: pd.DataFrame, identity: dict, wall_s: f
         fmt = ".3g" if metric == "probability" else ".3f"
         lines += [f"## {titles[metric]}", "", f"![{titles[metric]}]({stem}.png)", "",
                   "Median line and IQR band over the repetitions; KDE red, NF blue, truth black; triangles: "
-                  f"U test p < {ALPHA}. Paper: {PAPER[metric]['finding']}.", "", _table(summary, metric, fmt), ""]
+                  f"U test p < {ALPHA}; last column: two-sided U-test p-value KDE vs NF. Paper: {PAPER[metric]['finding']}.", "", _table(summary, metric, fmt), ""]
     return "\n".join(lines)
 
 
 def write_report(summary: pd.DataFrame, table: pd.DataFrame, identity: dict, out: str | Path,
-                 wall_s: float | None = None) -> Path:
+                 wall_s: float | None = None, call: str = "") -> Path:
     path = Path(out) / "report.md"
-    path.write_text(render(summary, table, identity, wall_s))
+    path.write_text(render(summary, table, identity, wall_s, call))
     return path

@@ -141,7 +141,11 @@ def run_task(task: Task, context: Context, skip: frozenset[int] = frozenset()) -
     from scenario_risk.density.flow import fit_flows
     from scenario_risk.density.kde import KDE
 
-    torch.set_num_threads(1)  # one core per worker; the parallelism is across workers
+    import numba
+
+    # one core per worker (torch and the numba flow trainer); the parallelism is across workers
+    torch.set_num_threads(1)
+    numba.set_num_threads(1)
     preset, X = context.preset, context.X
     n, d = X.shape
     fraction = preset.fractions[task.fraction_index]
