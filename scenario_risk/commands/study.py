@@ -101,15 +101,18 @@ def run(args: argparse.Namespace) -> int:
     result = run_study(preset, X, out, world=world, true_probability=true_p, true_std_error=true_se,
                        data_name=name, workers=args.workers, scheduler=args.scheduler,
                        progress=not args.quiet, max_units=args.max_units)
-    if not result.complete:
-        left = result.total - result.skipped - result.ran
-        print(f"study {preset.name}: {result.ran} units run, {result.skipped} were done, {left} left; "
-              f"rerun with --out {out} to resume", file=sys.stderr)
+    done = result.skipped + result.ran
+    if result.table is None:
+        print(f"study {preset.name}: no unit finished; rerun with --out {out} to resume", file=sys.stderr)
         return 0
     identity = json.loads((out / "study.json").read_text())
-    write_figures(result.summary, out, title=f"preset {preset.name}, {name}")
+    partial = "" if result.complete else f" (partial: {done} of {result.total} units)"
+    write_figures(result.summary, out, title=f"preset {preset.name}{partial}, {name}")
     report = write_report(result.summary, result.table, identity, out, wall_s=time.perf_counter() - start,
                           call=f"{result.ran} units run, {result.skipped} resumed from earlier calls")
-    print(f"study {preset.name}: {result.total} units ({result.ran} run now, {result.skipped} resumed) in "
-          f"{time.perf_counter() - start:.0f} s; table {out / 'results.parquet'}, report {report}")
+    print(f"study {preset.name}: {done} of {result.total} units ({result.ran} run now, {result.skipped} resumed) "
+          f"in {time.perf_counter() - start:.0f} s; table {out / 'results.parquet'}, report {report}")
+    if not result.complete:
+        print(f"study {preset.name}: {result.total - done} units left; rerun with --out {out} to resume",
+              file=sys.stderr)
     return 0

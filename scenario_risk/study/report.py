@@ -146,13 +146,21 @@ def render(summary: pd.DataFrame, table: pd.DataFrame, identity: dict, wall_s: f
     """The report as Markdown (figures referenced by their PNG names in the same folder)."""
     p = identity["preset"]
     fr = table["fraction"].unique()
+    n_units = table[["fraction_index", "repetition"]].drop_duplicates().shape[0]
+    total = len(p["fractions"]) * p["repetitions"]
     lines = [
         f"# Comparison study: KDE against the normalizing flow (preset `{p['name']}`)",
         "",
+    ]
+    if n_units < total:
+        reps = table.groupby("fraction_index")["repetition"].nunique()
+        lines += [f"**Partial study: {n_units} of {total} units** ({reps.min()} to {reps.max()} repetitions per "
+                  "fraction so far); rerun the same command to complete it.", ""]
+    lines += [
         f"Data: {identity['data']['name'] or 'given table'} ({identity['data']['rows']} rows"
         + (", drawn from a known density: the truth is shown" if identity["truth"]["known_density"] else "")
         + f"). {len(fr)} fractions from {_pct(fr.min())} to {_pct(fr.max())}, {p['repetitions']} repetitions each "
-        f"({table[['fraction_index', 'repetition']].drop_duplicates().shape[0]} units, {len(table)} rows); risk: "
+        f"({n_units} units, {len(table)} rows); risk: "
         f"method `{p['method']}`, N_MC = {p['n_mc']}, N_C = {p['n_critical']}, N_IS = {p['n_is']}; flow protocol: "
         + ("the study's exact one" if not p["flow"] else "the study's with " + ", ".join(
             f"{k} = {v}" for k, v in p["flow"].items()))

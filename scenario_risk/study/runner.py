@@ -167,7 +167,7 @@ def run_study(
     progress: bool = True,
     max_units: int | None = None,
 ) -> StudyRun:
-    """Run (or resume) a study into `out` and, once complete, write the tidy and the summary table.
+    """Run (or resume) a study into `out`, then write the tidy and the summary table of the units done so far.
 
     X: (n, d) data; world: the true density (log_prob) or None; true_probability / true_std_error: the true
     collision probability where known. Figures and report: `scenario_risk.study.figures` / `.report`.
@@ -187,7 +187,7 @@ def run_study(
                            max_units=max_units)
     wall = time.perf_counter() - start
     table = summary = None
-    if skipped + ran == preset.n_units:
+    if skipped + ran > 0:  # a partial study gets its tables too (the report says it is partial)
         table = folder.assemble()
         summary = summarize(table)
         summary.to_parquet(folder.summary, index=False)
