@@ -25,6 +25,9 @@ def _register() -> None:
         entry_point="envs.cut_in:CutInEnv",
         vector_entry_point="envs.vector:CutInVectorEnv",
         max_episode_steps=None,  # the scenario truncates itself at 350 steps (35 s)
+        # Gymnasium's passive checker breaks when the first reset raises (a refused parameter vector): the
+        # next step fails with a TypeError inside the checker. The tests run the full `check_env` instead.
+        disable_env_checker=True,
     )
 
 

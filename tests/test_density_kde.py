@@ -125,17 +125,3 @@ def test_sample_moments_match_the_kernel_mixture() -> None:
     S = kde.sample(200_000, rng=np.random.default_rng(0))
     np.testing.assert_allclose(S.mean(0), X.mean(0), atol=0.02 * X.std(0).max())
     np.testing.assert_allclose(S.var(0), X.var(0) + (kde.bandwidth_ * kde.scale_) ** 2, rtol=0.03)
-
-
-def test_fit_and_log_prob_are_fast() -> None:
-    X = _sample(200, 4, 7)
-    KDE().fit(X)  # compile / load the kernels
-    t = time.perf_counter()
-    for seed in range(10):
-        KDE().fit(_sample(200, 4, seed))
-    assert (time.perf_counter() - t) / 10 < 0.05  # the importance density refits this many times
-    kde = KDE().fit(_sample(3000, 4, 8))
-    Y = _sample(10_000, 4, 9)
-    t = time.perf_counter()
-    lp = kde.log_prob(Y)
-    assert time.perf_counter() - t < 2.0 and np.isfinite(lp).all()

@@ -154,6 +154,14 @@ def test_invalid_parameters_are_refused(env, params, name):
         env.reset(options={"params": params})
 
 
+def test_a_refused_reset_leaves_the_env_usable():
+    env = gymnasium.make("scenario_risk/CutIn-v0")
+    with pytest.raises(ValueError, match="distance"):
+        env.reset(options={"params": (30.0, 20.0, 1.0, -1.0)})
+    info, _ = run(env, (30.0, 20.0, 0.8, 12.0))
+    assert info["collision"]
+
+
 def test_unknown_config_key_is_refused():
     with pytest.raises(ValueError, match="early_terminaton"):
         gymnasium.make("scenario_risk/CutIn-v0", early_terminaton=False)
