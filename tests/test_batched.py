@@ -10,7 +10,6 @@ from conftest import random_cutins
 import envs
 import spec_oracle
 from envs.fsm import FSM, cfs, pfs
-from envs.vector import run_policy
 
 
 def single_env_outcomes(X: np.ndarray) -> dict[str, np.ndarray]:

@@ -72,6 +72,7 @@ def test_oracle_agrees_with_env_and_check_values(env, rng):
     for params, collision, impact_speed, min_ttc in CHECK_VALUES:
         ref = spec_oracle.simulate(params)
         assert ref["collision"] is collision
+        assert ref["impact_speed"] == pytest.approx(impact_speed, abs=1e-6)
         assert ref["min_ttc"] == pytest.approx(min_ttc, abs=1e-6)
     for params in random_cutins(rng, 150):
         info, _ = run(env, params)
