@@ -199,11 +199,9 @@ class CutInEnv(AbstractEnv):
     def reset(self, *, seed: int | None = None, options: dict | None = None):
         options = dict(options or {})
         params = options.pop("params", None)
-        if params is not None:
-            self._params = validate(params)[0]  # before anything runs: a bad vector never starts
-            return super().reset(seed=seed, options=options)
-        # No params: draw them from the env's RNG, which super().reset seeds first.
-        self._params = None
+        # Checked before anything runs, so a bad vector never starts; None: _reset draws one from the RNG,
+        # which super().reset seeds first.
+        self._params = None if params is None else validate(params)[0]
         return super().reset(seed=seed, options=options)
 
     @property
