@@ -201,7 +201,12 @@ class CutInEnv(AbstractEnv):
         params = options.pop("params", None)
         # Checked before anything runs, so a bad vector never starts; None: _reset draws one from the RNG,
         # which super().reset seeds first.
-        self._params = None if params is None else validate(params)[0]
+        if params is not None:
+            params = validate(params)
+            if len(params) != 1:
+                raise ValueError(f"params must be one scenario of 4 values, got {len(params)} rows")
+            params = params[0]
+        self._params = params
         return super().reset(seed=seed, options=options)
 
     @property
