@@ -18,7 +18,7 @@ SMALL = dict(max_iter=60, patience=20, n_init=2)
 def _random_member(d: int, seed: int):
     layout = F._Layout(d, FlowSettings())
     rng = np.random.default_rng(seed)
-    masks, _ = F._member_masks(layout, rng)
+    masks, degrees = F._member_masks(layout, rng)
     params = F._member_init(layout, masks, torch.Generator().manual_seed(seed))
     gen = torch.Generator().manual_seed(seed + 1)
     for layer, p in enumerate(params):  # move away from the near-identity start so every path matters
@@ -29,14 +29,14 @@ def _random_member(d: int, seed: int):
     flat_mask = np.concatenate(
         [masks[l].get(k, np.ones(s)).reshape(-1) for l in range(layout.L) for k, s in layout.shapes.items()]
     )
-    return layout, params, flat_mask
+    return layout, params, flat_mask, degrees
 
 
 @pytest.mark.parametrize("d", [1, 3])
 def test_numba_loss_gradient_and_statistics_equal_torch_autograd(d: int) -> None:
-    layout, params, fmask = _random_member(d, 0)
+    layout, params, fmask, degrees = _random_member(d, 0)
     rng = np.random.default_rng(1)
-    N = 40
+    N = F.flow_kernels.TILE + 44  # two tiles, the second one partial
     X = rng.normal(size=(N, d)) * 3 + 5
     drops = (rng.random((layout.L, layout.B, N, layout.H)) < 0.8) / 0.8
     leaves = F._flat(params)
@@ -48,9 +48,9 @@ def test_numba_loss_gradient_and_statistics_equal_torch_autograd(d: int) -> None
     loss = -lp.mean()
     g_torch = torch.cat([g.reshape(-1) for g in torch.autograd.grad(loss, leaves)]).numpy()
     theta = torch.cat([t.detach().reshape(-1) for t in leaves]).numpy().copy()
-    grad, stats = np.empty_like(theta), np.empty((layout.L, 2, d))
-    loss_nb = F._nb_loss_grad(theta, X, drops, d, layout.H, layout.B, layout.L, grad, stats)
+    loss_nb, grad, stats = F._numba_loss_grad(layout, theta, degrees, X, drops)
     assert loss_nb == pytest.approx(loss.item(), rel=1e-12)
+    assert (grad[fmask == 0] == 0).all()  # masked weights: no gradient at all (they are not in the kernel)
     np.testing.assert_allclose(grad * fmask, g_torch * fmask, atol=1e-12 * np.abs(g_torch).max())
     np.testing.assert_allclose(stats, stats_t[0, :, :, 0].numpy(), rtol=1e-12)
     with torch.no_grad():
@@ -58,12 +58,26 @@ def test_numba_loss_gradient_and_statistics_equal_torch_autograd(d: int) -> None
             [{k: v.detach() for k, v in p.items()} for p in params], torch.from_numpy(stats[None, :, :, None]),
             torch.from_numpy(X[None]),
         )
-    val = F._nb_eval_mean_log_prob(theta, stats, X, d, layout.H, layout.B, layout.L)
+    val = F._numba_eval_mean(layout, theta, stats, degrees, X)
     assert val == pytest.approx(lp_eval.mean().item(), rel=1e-12)
 
 
+def test_vectorised_exp_and_log_are_accurate_to_rounding() -> None:
+    K = F.flow_kernels
+    x = np.concatenate([np.linspace(-745, 745, 20001), np.random.default_rng(0).normal(size=5000) * 30])
+    out = np.empty_like(x)
+    K.vexp_array(x, out)
+    inside = np.abs(x) <= 708
+    np.testing.assert_allclose(out[inside], np.exp(x[inside]), rtol=4e-16, atol=0)
+    assert np.isfinite(out).all() and (out > 0).all()  # clamped at +-708: finite, positive
+    y = np.exp(np.random.default_rng(1).uniform(-700, 700, 20000))
+    y = np.concatenate([y, 1 + np.linspace(-1e-3, 1e-3, 2001), [1.0, 2.0, 0.5, 1e-3, 1.001]])
+    K.vlog_array(y, out := np.empty_like(y))
+    np.testing.assert_allclose(out, np.log(y), rtol=4e-16, atol=2.3e-16)
+
+
 def test_sample_inverts_the_density_direction() -> None:
-    layout, params, _ = _random_member(3, 2)
+    layout, params, _, _ = _random_member(3, 2)
     running = torch.ones((1, layout.L, 2, 1, 3), dtype=torch.float64)
     running[:, :, 0] = 0.3
     z = torch.randn((1, 50, 3), dtype=torch.float64, generator=torch.Generator().manual_seed(0))

@@ -22,10 +22,10 @@ import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 
-import numba
 import numpy as np
 import torch
 
+from scenario_risk.density import flow_kernels
 from scenario_risk.density.base import as_generator, check_count, check_fit_data, check_query
 from scenario_risk.errors import InputError
 
@@ -36,9 +36,8 @@ _BN_EPS = 1e-5
 _SCALE_EPS = 1e-3  # lower bound of the affine scale
 _ADAM_BETAS = (0.9, 0.999)
 _ADAM_EPS = 1e-8
-_EVAL_CHUNK = 1 << 16
-# Reassociation lets LLVM vectorise the small dot products; no 'nnan'/'ninf' (the early stopping compares with -inf).
-_FASTMATH = {"reassoc", "contract", "arcp", "nsz"}  # query rows per evaluation chunk: bounded memory for any number of points
+_EVAL_CHUNK = 1 << 16  # query rows per evaluation chunk: bounded memory for any number of points
+
 
 
 @dataclass(frozen=True)
@@ -261,315 +260,71 @@ def _flow_sample(params: Params, running: torch.Tensor, z: torch.Tensor) -> torc
 
 
 # ----------------------------------------------------------------------------------------------------------------
-# CPU trainer: one fused numba kernel per member (forward, hand-derived backward, Adam, validation, early stop)
+# CPU trainer: generated, vectorised numba kernels per member (flow_kernels), members in parallel threads
 # ----------------------------------------------------------------------------------------------------------------
 # An alternative to the batched torch graph, whose cost on a CPU is per-operation memory traffic over (K, N, H)
-# activations of a tiny network (H = 2d = 8): a per-point loop keeps activations in registers, and members are
-# independent, so they run in parallel (prange), each with its own early stopping and no padding. The torch
-# functions above are its oracle (tests compare losses, gradients and validation log-likelihoods).
+# activations of a tiny network (H = 2d = 8): the generated code keeps a point's whole MADE in registers and
+# vectorises across points, with a hand-derived backward pass; members are independent, so they run in parallel
+# (prange), each with its own early stopping and no padding. The torch functions above are its oracle (tests
+# compare losses, gradients and validation log-likelihoods).
 
 
-@numba.njit(cache=True, inline="always", fastmath=_FASTMATH)
-def _nb_made(theta, o, x, d, H, B, drops, layer, n, hs, us, a1s, vds, out):  # pragma: no cover - compiled
-    """One point through the MADE of the layer at offset o: fills hs (B+1, H) block inputs, us = relu(hs),
-    a1s (B, H) first dense outputs, vds (B, H) dropped activations and out (2d). drops: size 0 = no dropout.
-    Inner loops run over contiguous output units (vectorised)."""
-    for h in range(H):
-        hs[0, h] = theta[o + d * H + h]
-    for j in range(d):
-        xj = x[j]
-        for h in range(H):
-            hs[0, h] += xj * theta[o + j * H + h]
-    p = o + d * H + H
-    for r in range(B):
-        for h2 in range(H):
-            a1s[r, h2] = theta[p + H * H + h2]
-        for h in range(H):
-            u = hs[r, h] if hs[r, h] > 0.0 else 0.0
-            us[r, h] = u
-            for h2 in range(H):
-                a1s[r, h2] += u * theta[p + h * H + h2]
-        for h2 in range(H):
-            v = a1s[r, h2] if a1s[r, h2] > 0.0 else 0.0
-            if drops.shape[0] > 0:
-                v *= drops[layer, r, n, h2]
-            vds[r, h2] = v
-        q = p + H * H + H
-        for h2 in range(H):
-            hs[r + 1, h2] = hs[r, h2] + theta[q + H * H + h2]
-        for h in range(H):
-            v = vds[r, h]
-            for h2 in range(H):
-                hs[r + 1, h2] += v * theta[q + h * H + h2]
-        p = q + H * H + H
-    for c in range(2 * d):
-        out[c] = theta[p + 2 * d * H + c]
-    for h in range(H):
-        hv = hs[B, h]
-        for c in range(2 * d):
-            out[c] += hv * theta[p + h * 2 * d + c]
+def _member_kernel_state(layout: "_Layout", degrees: np.ndarray):
+    """(kernel module, canonical index, perms) of one member with input degrees (L, d)."""
+    d, H, B, L = layout.d, layout.H, layout.B, layout.L
+    idx, perms = flow_kernels.canonical_index(d, H, B, L, degrees)
+    return flow_kernels.kernels(d, H, B, L), idx, perms
 
 
-@numba.njit(cache=True, fastmath=_FASTMATH)
-def _nb_loss_grad(theta, X, drops, d, H, B, L, grad, stats):  # pragma: no cover - compiled
-    """Training-mode mean negative log-likelihood of one member on X (N, d) and its gradient (written to grad (P,)).
+def _running_to_torch_order(running_c: np.ndarray, degrees: np.ndarray) -> np.ndarray:
+    """(L, 2, d) canonical running statistics -> data-order (L, 2, d)."""
+    out = np.empty_like(running_c)
+    for layer in range(running_c.shape[0]):
+        out[layer][:, np.argsort(degrees[layer], kind="stable")] = running_c[layer]
+    return out
 
-    drops (L, B, N, H): dropout multipliers (size-0 array: none); stats (L, 2, d) receives the batch mean and
-    unbiased variance of every batch-norm layer. Returns the loss [nats per point].
-    """
+
+def _numba_loss_grad(layout: "_Layout", theta: np.ndarray, degrees: np.ndarray, X: np.ndarray,
+                     drops: np.ndarray | None) -> tuple[float, np.ndarray, np.ndarray]:
+    """The numba trainer's training-mode loss (mean negative log-likelihood), gradient and batch statistics for one
+    member in the torch layout: theta (P,), X (N, d), drops (L, B, N, H) dropout multipliers or None.
+    Returns (loss, grad (P,), stats (L, 2, d) in data order). For tests: the trainer itself never leaves the kernel."""
+    d, H, B, L = layout.d, layout.H, layout.B, layout.L
+    mod, idx, perms = _member_kernel_state(layout, degrees)
+    T = flow_kernels.TILE
     N = X.shape[0]
-    per = d * H + H + B * 2 * (H * H + H) + H * 2 * d + 2 * d + 2 * d
-    xs = np.empty((L + 1, N, d))
-    ys = np.empty((L, N, d))
-    inv = np.empty((L, d))
-    wbn = np.empty((L, d))
-    hs = np.empty((B + 1, H))
-    us = np.empty((B, H))
-    a1s = np.empty((B, H))
-    vds = np.empty((B, H))
-    out = np.empty(2 * d)
-    xs[0] = X
-    loss = 0.0
-    for layer in range(L):
-        o = layer * per
-        obn = o + per - 2 * d
+    nt = (N + T - 1) // T
+    oys, odr, og, og2, size = mod.workspace_layout(nt)
+    W = np.zeros(size)
+    flow_kernels.tile_rows(np.ascontiguousarray(X, dtype=np.float64), perms[0], W[: nt * d * T])
+    DR = np.ones((L, nt, B * H, T))
+    if drops is not None:
         for n in range(N):
-            _nb_made(theta, o, xs[layer, n], d, H, B, drops, layer, n, hs, us, a1s, vds, out)
-            for j in range(d):
-                sc = 1.0 / (1.0 + math.exp(-out[j])) + _SCALE_EPS
-                ys[layer, n, j] = sc * xs[layer, n, j] + out[d + j]
-                loss -= math.log(sc)
-        for j in range(d):
-            mu = 0.0
-            for n in range(N):
-                mu += ys[layer, n, j]
-            mu /= N
-            var = 0.0
-            for n in range(N):
-                var += (ys[layer, n, j] - mu) ** 2
-            var /= N - 1
-            stats[layer, 0, j] = mu
-            stats[layer, 1, j] = var
-            c = theta[obn + j]
-            w = (c if c > 20.0 else math.log1p(math.exp(c))) + _BN_EPS
-            iv = 1.0 / math.sqrt(var + _BN_EPS)
-            inv[layer, j] = iv
-            wbn[layer, j] = w
-            loss -= N * (math.log(w) + math.log(iv))
-            beta = theta[obn + d + j]
-            for n in range(N):
-                xs[layer + 1, n, j] = w * (ys[layer, n, j] - mu) * iv + beta
-    for n in range(N):
-        for j in range(d):
-            loss += 0.5 * xs[L, n, j] ** 2
-    loss = loss / N + 0.5 * d * _LOG_2PI
-
-    # ---- backward
-    grad[:] = 0.0
-    g = np.empty((N, d))  # d loss / d (output of the current layer)
-    for n in range(N):
-        for j in range(d):
-            g[n, j] = xs[L, n, j] / N
-    dh = np.empty(H)
-    da = np.empty(H)
-    du = np.empty(H)
-    do = np.empty(2 * d)
-    for layer in range(L - 1, -1, -1):
-        o = layer * per
-        obn = o + per - 2 * d
-        # batch norm (batch statistics): y -> w (y - mu) inv + beta, with -log w - log inv in the loss
-        for j in range(d):
-            w, iv, mu = wbn[layer, j], inv[layer, j], stats[layer, 0, j]
-            s_g = 0.0
-            s_gy = 0.0
-            for n in range(N):
-                yc = ys[layer, n, j] - mu
-                s_g += g[n, j]
-                s_gy += g[n, j] * yc
-            c = theta[obn + j]
-            grad[obn + d + j] += s_g
-            dw = s_gy * iv - 1.0 / w
-            grad[obn + j] += dw / (1.0 + math.exp(-c))
-            # with gyh = g w: dvar = -0.5 sum(gyh yc) iv^3 + 0.5 iv^2, dmu = -sum(gyh) iv
-            dvar = -0.5 * w * s_gy * iv**3 + 0.5 * iv * iv
-            dmu = -w * s_g * iv
-            for n in range(N):
-                yc = ys[layer, n, j] - mu
-                g[n, j] = g[n, j] * w * iv + dvar * 2.0 * yc / (N - 1) + dmu / N
-        # affine MADE layer, point by point (recomputing the conditioner)
-        for n in range(N):
-            x = xs[layer, n]
-            _nb_made(theta, o, x, d, H, B, drops, layer, n, hs, us, a1s, vds, out)
-            for j in range(d):
-                sig = 1.0 / (1.0 + math.exp(-out[j]))
-                sc = sig + _SCALE_EPS
-                gy = g[n, j]
-                dsc = gy * x[j] - 1.0 / (N * sc)
-                do[j] = dsc * sig * (1.0 - sig)
-                do[d + j] = gy
-                g[n, j] = gy * sc
-            p = o + d * H + H + B * 2 * (H * H + H)
-            for h in range(H):
-                acc = 0.0
-                for c in range(2 * d):
-                    grad[p + h * 2 * d + c] += hs[B, h] * do[c]
-                    acc += theta[p + h * 2 * d + c] * do[c]
-                dh[h] = acc
-            for c in range(2 * d):
-                grad[p + 2 * d * H + c] += do[c]
-            for r in range(B - 1, -1, -1):
-                pa = o + d * H + H + r * 2 * (H * H + H)
-                pb = pa + H * H + H
-                for h2 in range(H):
-                    grad[pb + H * H + h2] += dh[h2]
-                for h in range(H):
-                    acc = 0.0
-                    for h2 in range(H):
-                        grad[pb + h * H + h2] += vds[r, h] * dh[h2]
-                        acc += theta[pb + h * H + h2] * dh[h2]
-                    if a1s[r, h] > 0.0:
-                        if drops.shape[0] > 0:
-                            acc *= drops[layer, r, n, h]
-                        da[h] = acc
-                    else:
-                        da[h] = 0.0
-                for h2 in range(H):
-                    grad[pa + H * H + h2] += da[h2]
-                for h in range(H):
-                    acc = 0.0
-                    for h2 in range(H):
-                        grad[pa + h * H + h2] += us[r, h] * da[h2]
-                        acc += theta[pa + h * H + h2] * da[h2]
-                    du[h] = acc
-                for h in range(H):
-                    if hs[r, h] > 0.0:
-                        dh[h] += du[h]
-            for h in range(H):
-                grad[o + d * H + h] += dh[h]
-            for j in range(d):
-                acc = 0.0
-                for h in range(H):
-                    grad[o + j * H + h] += x[j] * dh[h]
-                    acc += theta[o + j * H + h] * dh[h]
-                g[n, j] += acc
-    return loss
-
-
-@numba.njit(cache=True, fastmath=_FASTMATH)
-def _nb_eval_mean_log_prob(theta, running, X, d, H, B, L):  # pragma: no cover - compiled
-    """Evaluation-mode mean log-likelihood [nats] of X (N, d); running (L, 2, d)."""
-    N = X.shape[0]
-    per = d * H + H + B * 2 * (H * H + H) + H * 2 * d + 2 * d + 2 * d
-    hs = np.empty((B + 1, H))
-    us = np.empty((B, H))
-    a1s = np.empty((B, H))
-    vds = np.empty((B, H))
-    out = np.empty(2 * d)
-    x = np.empty(d)
-    nodrop = np.empty((0, 0, 0, 0))
-    total = 0.0
-    const = 0.0
-    for layer in range(L):
-        obn = layer * per + per - 2 * d
-        for j in range(d):
-            c = theta[obn + j]
-            w = (c if c > 20.0 else math.log1p(math.exp(c))) + _BN_EPS
-            const += math.log(w) - 0.5 * math.log(running[layer, 1, j] + _BN_EPS)
-    for n in range(N):
-        for j in range(d):
-            x[j] = X[n, j]
-        lp = 0.0
-        for layer in range(L):
-            o = layer * per
-            obn = o + per - 2 * d
-            _nb_made(theta, o, x, d, H, B, nodrop, layer, n, hs, us, a1s, vds, out)
-            for j in range(d):
-                sc = 1.0 / (1.0 + math.exp(-out[j])) + _SCALE_EPS
-                c = theta[obn + j]
-                w = (c if c > 20.0 else math.log1p(math.exp(c))) + _BN_EPS
-                y = sc * x[j] + out[d + j]
-                lp += math.log(sc)
-                x[j] = w * (y - running[layer, 0, j]) / math.sqrt(running[layer, 1, j] + _BN_EPS) + theta[obn + d + j]
-        for j in range(d):
-            lp -= 0.5 * x[j] * x[j]
-        total += lp
-    return total / N + const - 0.5 * d * _LOG_2PI
-
-
-@numba.njit(cache=True, inline="always")
-def _nb_uniform(state):  # pragma: no cover - compiled
-    """splitmix64 step: (new state, uniform in [0, 1)); a counter-based stream, independent of threads."""
-    state = state + np.uint64(0x9E3779B97F4A7C15)
-    z = state
-    z = (z ^ (z >> np.uint64(30))) * np.uint64(0xBF58476D1CE4E5B9)
-    z = (z ^ (z >> np.uint64(27))) * np.uint64(0x94D049BB133111EB)
-    z = z ^ (z >> np.uint64(31))
-    return state, (z >> np.uint64(11)) * (1.0 / 9007199254740992.0)
-
-
-@numba.njit(cache=True)
-def _nb_train_member(theta, mask, Xtr, Xva, seed, d, H, B, L, dropout, momentum, lr, max_iter, patience,
-                     best_theta, best_running):  # pragma: no cover - compiled
-    """Train one member in place (theta (P,)); best parameters into best_theta, best_running (L, 2, d).
-    Returns (best validation mean log-likelihood, best iteration, iterations run)."""
-    P = theta.shape[0]
-    N = Xtr.shape[0]
-    grad = np.empty(P)
-    m1 = np.zeros(P)
-    m2 = np.zeros(P)
+            DR[:, n // T, :, n % T] = drops[:, :, n, :].reshape(L, B * H)
+    W[odr:og] = DR.reshape(-1)
+    grad_c = np.empty(idx.shape[0])
     stats = np.empty((L, 2, d))
-    running = np.zeros((L, 2, d))
-    running[:, 1, :] = 1.0
-    drops = np.ones((L, B, N, H)) if dropout > 0.0 else np.ones((0, 0, 0, 0))
-    keep = 1.0 - dropout
-    state = np.uint64(seed)
-    best_val = -np.inf
-    best_it = 0
-    it = 0
-    b1, b2 = 0.9, 0.999
-    for it in range(1, max_iter + 1):
-        if dropout > 0.0:
-            for a in range(L):
-                for r in range(B):
-                    for n in range(N):
-                        for h in range(H):
-                            state, u = _nb_uniform(state)
-                            drops[a, r, n, h] = 1.0 / keep if u < keep else 0.0
-        _nb_loss_grad(theta, Xtr, drops, d, H, B, L, grad, stats)
-        for a in range(L):
-            for s in range(2):
-                for j in range(d):
-                    running[a, s, j] += momentum * (stats[a, s, j] - running[a, s, j])
-        c1 = 1.0 - b1**it
-        c2 = math.sqrt(1.0 - b2**it)
-        for i in range(P):
-            gi = grad[i] * mask[i]
-            m1[i] = b1 * m1[i] + (1.0 - b1) * gi
-            m2[i] = b2 * m2[i] + (1.0 - b2) * gi * gi
-            theta[i] -= lr / c1 * m1[i] / (math.sqrt(m2[i]) / c2 + _ADAM_EPS)
-        val = _nb_eval_mean_log_prob(theta, running, Xva, d, H, B, L)
-        if val > best_val:
-            best_val = val
-            best_it = it
-            best_theta[:] = theta
-            best_running[:] = running
-        elif it - best_it >= patience:
-            break
-    return best_val, best_it, it
+    loss = mod.loss_grad(np.ascontiguousarray(theta[idx]), W, perms, nt, N, grad_c, stats)
+    grad = np.empty_like(grad_c)
+    grad[idx] = grad_c
+    return float(loss), grad, _running_to_torch_order(stats, degrees)
 
 
-@numba.njit(cache=True, parallel=True)
-def _nb_train_all(thetas, masks, Xtr, tr_off, Xva, va_off, seeds, d, H, B, L, dropout, momentum, lr, max_iter,
-                  patience, best_theta, best_running, best_val, best_iter, n_iter):  # pragma: no cover - compiled
-    """All members in parallel; member k trains on Xtr[tr_off[k]:tr_off[k+1]], validates on its Xva slice."""
-    for k in numba.prange(thetas.shape[0]):
-        v, bi, ni = _nb_train_member(
-            thetas[k], masks[k], Xtr[tr_off[k] : tr_off[k + 1]], Xva[va_off[k] : va_off[k + 1]], seeds[k],
-            d, H, B, L, dropout, momentum, lr, max_iter, patience, best_theta[k], best_running[k],
-        )
-        best_val[k] = v
-        best_iter[k] = bi
-        n_iter[k] = ni
+def _numba_eval_mean(layout: "_Layout", theta: np.ndarray, running: np.ndarray, degrees: np.ndarray,
+                     X: np.ndarray) -> float:
+    """The numba trainer's validation criterion (evaluation-mode mean log-likelihood) in the torch layout:
+    theta (P,), running (L, 2, d) in data order, X (N, d)."""
+    d, L = layout.d, layout.L
+    mod, idx, perms = _member_kernel_state(layout, degrees)
+    T = flow_kernels.TILE
+    N = X.shape[0]
+    nt = (N + T - 1) // T
+    V = np.zeros(3 * nt * d * T)
+    flow_kernels.tile_rows(np.ascontiguousarray(X, dtype=np.float64), np.arange(d), V[: nt * d * T])
+    running_c = np.empty_like(running)
+    for layer in range(L):
+        running_c[layer] = running[layer][:, np.argsort(degrees[layer], kind="stable")]
+    return float(mod.eval_mean(np.ascontiguousarray(theta[idx]), running_c, V, perms, nt, N, np.empty((3, d))))
 
 
 # ----------------------------------------------------------------------------------------------------------------
@@ -686,14 +441,14 @@ def fit_flows(
     return flows
 
 
-def _train_numba(layout, settings, member_params, member_masks, train_sets, val_sets, seeds) -> dict[int, tuple]:
-    """Run the fused CPU kernel on all members; results as in `_pick_best`."""
+def _train_numba(layout, settings, member_params, degrees, train_sets, val_sets, seeds) -> dict[int, tuple]:
+    """Run the generated CPU kernels on all members (one per thread); results as in `_pick_best`."""
     d, H, B, L, K = layout.d, layout.H, layout.B, layout.L, len(member_params)
-    thetas = np.stack([torch.cat([t.reshape(-1) for t in _flat(p)]).numpy() for p in member_params])
-    masks = np.stack([
-        np.concatenate([m[layer].get(k, np.ones(s)).reshape(-1) for layer in range(L) for k, s in layout.shapes.items()])
-        for m in member_masks
-    ])
+    mod = flow_kernels.kernels(d, H, B, L)
+    states = [flow_kernels.canonical_index(d, H, B, L, deg) for deg in degrees]
+    thetas_t = np.stack([torch.cat([t.reshape(-1) for t in _flat(p)]).numpy() for p in member_params])
+    thetas = np.ascontiguousarray(np.stack([th[idx] for th, (idx, _) in zip(thetas_t, states)]))
+    perms = np.ascontiguousarray(np.stack([pm for _, pm in states]))
     tr_off = np.concatenate([[0], np.cumsum([len(a) for a in train_sets])]).astype(np.int64)
     va_off = np.concatenate([[0], np.cumsum([len(a) for a in val_sets])]).astype(np.int64)
     n_init = settings.n_init
@@ -706,18 +461,20 @@ def _train_numba(layout, settings, member_params, member_masks, train_sets, val_
     best_val = np.empty(K)
     best_iter = np.zeros(K, dtype=np.int64)
     n_iter = np.zeros(K, dtype=np.int64)
-    _nb_train_all(
-        thetas, masks, np.ascontiguousarray(np.concatenate(train_sets)), tr_off,
-        np.ascontiguousarray(np.concatenate(val_sets)), va_off, member_seeds, d, H, B, L, float(settings.dropout),
-        float(settings.bn_momentum), float(settings.lr), int(settings.max_iter), int(settings.patience),
-        best_theta, best_running, best_val, best_iter, n_iter,
+    mod.train_all(
+        thetas, np.ascontiguousarray(np.concatenate(train_sets), dtype=np.float64), tr_off,
+        np.ascontiguousarray(np.concatenate(val_sets), dtype=np.float64), va_off, perms, member_seeds,
+        float(settings.dropout), float(settings.bn_momentum), float(settings.lr), int(settings.max_iter),
+        int(settings.patience), best_theta, best_running, best_val, best_iter, n_iter,
     )
     sizes = [int(np.prod(s)) for s in layout.shapes.values()] * L
     shapes = [s for s in layout.shapes.values()] * L
     results = {}
     for k in range(K):
-        flat = [torch.from_numpy(c.copy()).reshape(1, *s) for c, s in zip(np.split(best_theta[k], np.cumsum(sizes)[:-1]), shapes)]
-        running = torch.from_numpy(best_running[k][None, :, :, None, :].copy())
+        theta_k = np.empty_like(best_theta[k])
+        theta_k[states[k][0]] = best_theta[k]
+        flat = [torch.from_numpy(c.copy()).reshape(1, *s) for c, s in zip(np.split(theta_k, np.cumsum(sizes)[:-1]), shapes)]
+        running = torch.from_numpy(_running_to_torch_order(best_running[k], degrees[k])[None, :, :, None, :].copy())
         results[k] = (flat, running, float(best_val[k]), int(best_iter[k]), int(n_iter[k]))
     return results
 
@@ -749,7 +506,7 @@ def _fit_batch(
         return [{k: next(it_) for k in layout.shapes} for _ in range(L)]
 
     if use_numba:
-        results = _train_numba(layout, settings, member_params, member_masks, train_sets, val_sets, seeds)
+        results = _train_numba(layout, settings, member_params, degrees, train_sets, val_sets, seeds)
         return _pick_best(results, structure, settings, seeds, d, dev, degrees)
     as_t = lambda a: torch.as_tensor(a, dtype=dtype, device=dev)  # noqa: E731
     Xtr, wtr, tr_equal = _pad(train_sets, d)
