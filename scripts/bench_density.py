@@ -70,7 +70,8 @@ def straightforward_loo_bandwidth(Z: np.ndarray, tol: float = 1e-5, chunk: int =
 
 
 def nflows_fit(X: np.ndarray, seed: int, max_iter: int, patience: int = 100, n_init: int = 4):
-    """The study's flow in nflows, trained with the study's protocol; returns the best model (eval mode)."""
+    """The study's flow in nflows, trained with the study's protocol; returns (best model (eval mode), iterations
+    run over all initialisations)."""
     from nflows.distributions import StandardNormal
     from nflows.flows import Flow
     from nflows.transforms import (BatchNorm, CompositeTransform, MaskedAffineAutoregressiveTransform,
@@ -82,7 +83,7 @@ def nflows_fit(X: np.ndarray, seed: int, max_iter: int, patience: int = 100, n_i
     n_val = int(round(0.2 * len(X)))
     xv = torch.tensor(X[perm[:n_val]], dtype=torch.float32)
     xt = torch.tensor(X[perm[n_val:]], dtype=torch.float32)
-    best_model, best_val = None, -math.inf
+    best_model, best_val, iterations = None, -math.inf, 0
     for init in range(n_init):
         torch.manual_seed(seed * 100 + init)
         layers = []
@@ -97,6 +98,7 @@ def nflows_fit(X: np.ndarray, seed: int, max_iter: int, patience: int = 100, n_i
         opt = torch.optim.Adam(flow.parameters(), lr=1e-3)
         best_state, val_best, since = None, -math.inf, 0
         for _ in range(max_iter):
+            iterations += 1
             flow.train()
             opt.zero_grad()
             loss = -flow.log_prob(xt).mean()
@@ -116,7 +118,7 @@ def nflows_fit(X: np.ndarray, seed: int, max_iter: int, patience: int = 100, n_i
         flow.eval()
         if val_best > best_val:
             best_model, best_val = flow, val_best
-    return best_model
+    return best_model, iterations
 
 
 def timed(f, *args, **kw):
@@ -167,15 +169,18 @@ def main() -> None:
     NormalizingFlow(seed=0, max_iter=2).fit(train[:100])  # load the compiled kernels
     nf, t_nf = timed(NormalizingFlow(seed=0, max_iter=args.nf_max_iter).fit, train)
     ll_nf = nf.log_prob(test).mean()
+    it_nf = int(np.sum(nf.init_n_iter_))
     rows.append(("NF fit, this (4 inits)", f"{t_nf:.1f} s",
-                 f"held-out {ll_nf:.4f} nats; iterations of the chosen init {nf.n_iter_}"))
+                 f"held-out {ll_nf:.4f} nats; {it_nf} iterations over the inits "
+                 f"({1e3 * t_nf / it_nf:.2f} ms per member-iteration); chosen init {nf.n_iter_}"))
     ref = None
     if not args.skip_nflows:
-        ref, t_ref_nf = timed(nflows_fit, train, 0, args.nf_max_iter)
+        (ref, it_ref), t_ref_nf = timed(nflows_fit, train, 0, args.nf_max_iter)
         with torch.no_grad():
             ll_ref = ref.log_prob(torch.tensor(test, dtype=torch.float32)).mean().item()
         rows.append(("NF fit, nflows (4 inits, same protocol)", f"{t_ref_nf:.1f} s",
-                     f"held-out {ll_ref:.4f} nats; wall-time ratio {t_ref_nf / t_nf:.1f}x; "
+                     f"held-out {ll_ref:.4f} nats; {it_ref} iterations ({1e3 * t_ref_nf / it_ref:.2f} ms per "
+                     f"member-iteration); wall-time ratio {t_ref_nf / t_nf:.1f}x; "
                      f"this - nflows = {ll_nf - ll_ref:+.4f} nats"))
 
     # ---- throughput on 10^5 points

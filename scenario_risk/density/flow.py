@@ -616,6 +616,7 @@ def _pick_best(results, structure, settings, seeds, d, dev, degrees) -> list["No
                 params=[{k: v.to(device=dev, dtype=torch.float64) for k, v in p.items()} for p in structure(flat)],
                 running=run_k.to(device=dev, dtype=torch.float64), val_log_likelihood=float(vals[i, j]),
                 init_val_log_likelihoods=vals[i].copy(),
+                init_n_iter=np.array([results[i * n_init + m][4] for m in range(n_init)]),
                 n_iter=n_it, best_iter=best_it, degrees=degrees[i * n_init + j],
             )
         )
@@ -635,7 +636,8 @@ class NormalizingFlow:
     val_fraction, lr, max_iter, patience, n_init, dtype (training precision; evaluation is float64).
 
     Learned state: ``d_``, ``val_log_likelihood_`` (mean validation log-likelihood of the chosen member [nats]),
-    ``init_val_log_likelihoods_`` (n_init,), ``n_iter_`` (iterations run), ``best_iter_``.
+    ``init_val_log_likelihoods_`` (n_init,), ``n_iter_`` (iterations run), ``best_iter_``, ``init_n_iter_``
+    (n_init,) iterations run by every initialisation.
     To fit many flows in one batched run use `fit_flows`.
     """
 
@@ -689,13 +691,15 @@ class NormalizingFlow:
     @classmethod
     def _from_state(cls, *, settings: FlowSettings, seed: int, device: torch.device, d: int, params: Params,
                     running: torch.Tensor, val_log_likelihood: float, init_val_log_likelihoods: np.ndarray,
-                    n_iter: int, best_iter: int, degrees: np.ndarray) -> "NormalizingFlow":
+                    n_iter: int, best_iter: int, degrees: np.ndarray,
+                    init_n_iter: np.ndarray | None = None) -> "NormalizingFlow":
         flow = cls(seed=seed, device=str(device), **{k: getattr(settings, k) for k in settings.__dataclass_fields__})
         flow.params_, flow.running_ = params, running
         flow.d_ = d
         flow.degrees_ = degrees
         flow.val_log_likelihood_ = val_log_likelihood
         flow.init_val_log_likelihoods_ = init_val_log_likelihoods
+        flow.init_n_iter_ = init_n_iter
         flow.n_iter_, flow.best_iter_ = n_iter, best_iter
         return flow
 

@@ -45,7 +45,7 @@ _BN_EPS = 1e-5
 _SCALE_EPS = 1e-3
 _ADAM_EPS = 1e-8
 _LOG_2PI = math.log(2.0 * math.pi)
-_GEN_VERSION = 1
+_GEN_VERSION = 2
 
 
 # ----------------------------------------------------------------------------------------------------------------
@@ -198,7 +198,7 @@ def dropout_fill(W, od, M, key, counter, threshold, scale):  # pragma: no cover 
 
 
 @numba.njit(**_JIT)
-def bn_forward(theta, obn, W, oy, oxn, perm, nt, N, D, stats):  # pragma: no cover - compiled
+def bn_forward(theta, obn, WY, oy, WX, oxn, perm, nt, N, D, stats):  # pragma: no cover - compiled
     """Batch norm in training mode on the MADE outputs YS = W[oy:] (rows 0..D-1 of each 2D-row tile), batch
     statistics into stats (2, D) (mean, unbiased variance; canonical order of this layer); Xn = W[oxn:] row i <-
     normalised row perm[i] (the next layer's canonical order). Returns sum_j (log w_j + log inv_std_j)."""
@@ -209,14 +209,14 @@ def bn_forward(theta, obn, W, oy, oxn, perm, nt, N, D, stats):  # pragma: no cov
             tn = min(TILE, N - k * TILE)
             b = oy + (k * R + p) * TILE
             for t in range(tn):
-                s += W[b + t]
+                s += WY[b + t]
         mu = s / N
         ss = 0.0
         for k in range(nt):
             tn = min(TILE, N - k * TILE)
             b = oy + (k * R + p) * TILE
             for t in range(tn):
-                dl = W[b + t] - mu
+                dl = WY[b + t] - mu
                 ss += dl * dl
         stats[0, p] = mu
         stats[1, p] = ss / (N - 1)
@@ -235,12 +235,12 @@ def bn_forward(theta, obn, W, oy, oxn, perm, nt, N, D, stats):  # pragma: no cov
             bi = oy + (k * R + p) * TILE
             bo = oxn + (k * D + i) * TILE
             for t in range(tn):
-                W[bo + t] = (W[bi + t] - mu) * a + beta
+                WX[bo + t] = (WY[bi + t] - mu) * a + beta
     return logdet
 
 
 @numba.njit(**_JIT)
-def bn_backward(theta, obn, W, oy, og, og2, perm, stats, nt, N, D, grad):  # pragma: no cover - compiled
+def bn_backward(theta, obn, WY, oy, WG, og, WG2, og2, perm, stats, nt, N, D, grad):  # pragma: no cover - compiled
     """Backward of `bn_forward`: G = W[og:] holds d loss / d Xn (rows in the next layer's order); G2 = W[og2:] row
     perm[i] <- d loss / d YS row perm[i]; batch-norm parameter gradients added to grad (loss: the per-point mean,
     incl. -log det)."""
@@ -258,9 +258,9 @@ def bn_backward(theta, obn, W, oy, og, og2, perm, stats, nt, N, D, grad):  # pra
             bg = og + (k * D + i) * TILE
             by = oy + (k * R + p) * TILE
             for t in range(tn):
-                g = W[bg + t]
+                g = WG[bg + t]
                 s_g += g
-                s_gy += g * (W[by + t] - mu)
+                s_gy += g * (WY[by + t] - mu)
         grad[obn + D + p] += s_g
         grad[obn + p] += (s_gy * iv - 1.0 / w) / (1.0 + math.exp(-c))
         dvar = -0.5 * w * s_gy * iv * iv * iv + 0.5 * iv * iv
@@ -273,11 +273,11 @@ def bn_backward(theta, obn, W, oy, og, og2, perm, stats, nt, N, D, grad):  # pra
             bp = og2 + (k * D + p) * TILE
             by = oy + (k * R + p) * TILE
             for t in range(tn):
-                W[bp + t] = W[bg + t] * c1 + c2 * (W[by + t] - mu) + c3
+                WG2[bp + t] = WG[bg + t] * c1 + c2 * (WY[by + t] - mu) + c3
 
 
 @numba.njit(**_JIT)
-def sum_squares(W, oz, nt, N, D, scale, og):  # pragma: no cover - compiled
+def sum_squares(WZ, oz, nt, N, D, scale, WG, og):  # pragma: no cover - compiled
     """sum of Z^2 over the valid points of Z = W[oz:] (tiled, D rows); G = W[og:] <- scale * Z (the base density's
     gradient) unless og < 0."""
     s = 0.0
@@ -286,12 +286,12 @@ def sum_squares(W, oz, nt, N, D, scale, og):  # pragma: no cover - compiled
         for i in range(D):
             b = oz + (k * D + i) * TILE
             for t in range(tn):
-                z = W[b + t]
+                z = WZ[b + t]
                 s += z * z
             if og >= 0:
                 bg = og + (k * D + i) * TILE
                 for t in range(tn):
-                    W[bg + t] = scale * W[b + t]
+                    WG[bg + t] = scale * WZ[b + t]
     return s
 
 
@@ -396,27 +396,27 @@ def generate_source(D: int, H: int, B: int, L: int) -> str:
         f"D, H, B, L, T, PER = {D}, {H}, {B}, {L}, {T}, {f.PER}",
         "",
     ]
-    dr_rows = lambda ind: [f"{ind}dr{r}_{h} = W[bd + {(r * H + h) * T} + t]" for r in range(B) for h in range(H)]  # noqa: E731
+    dr_rows = lambda ind: [f"{ind}dr{r}_{h} = WD[bd + {(r * H + h) * T} + t]" for r in range(B) for h in range(H)]  # noqa: E731
 
     # ---- training forward of one MADE layer: YS <- (y, sigmoid) ; returns sum over points of log prod(scale)
-    L_ = ["@numba.njit(**_JIT)", "def made_forward(theta, o, W, ox, oy, od, nt, N):"]
+    L_ = ["@numba.njit(**_JIT)", "def made_forward(theta, o, WX, ox, WY, oy, WD, od, nt, N):"]
     _hoist(f, L_, with_out=True)
     L_ += ["    total = 0.0", "    for k in range(nt):", "        tn = min(T, N - k * T)",
            f"        bx = ox + k * {D * T}", f"        by = oy + k * {2 * D * T}", f"        bd = od + k * {B * H * T}",
            "        for t in range(tn):"]
     ind = " " * 12
-    L_ += [f"{ind}x{j} = W[bx + {j * T} + t]" for j in range(D)] + dr_rows(ind)
+    L_ += [f"{ind}x{j} = WX[bx + {j * T} + t]" for j in range(D)] + dr_rows(ind)
     _made_forward(f, L_, ind, with_out=True)
     for j in range(D):
         L_ += [f"{ind}s{j} = 1.0 / (1.0 + vexp(-o{j}))", f"{ind}c{j} = s{j} + {_SCALE_EPS!r}",
-               f"{ind}W[by + {j * T} + t] = c{j} * x{j} + o{D + j}", f"{ind}W[by + {(D + j) * T} + t] = s{j}"]
+               f"{ind}WY[by + {j * T} + t] = c{j} * x{j} + o{D + j}", f"{ind}WY[by + {(D + j) * T} + t] = s{j}"]
     for g in _prod_groups(D):
         L_.append(f"{ind}total += vlog(" + " * ".join(f"c{j}" for j in g) + ")")
     L_ += ["    return total", ""]
     out += L_
 
     # ---- training backward of one MADE layer: G (d loss / d y) -> d loss / d x in place; gradients into grad
-    L_ = ["@numba.njit(**_JIT)", "def made_backward(theta, o, W, ox, oy, od, og, grad, inv_n, nt, N):"]
+    L_ = ["@numba.njit(**_JIT)", "def made_backward(theta, o, WX, ox, WY, oy, WD, od, WG, og, grad, inv_n, nt, N):"]
     _hoist(f, L_, with_out=True)
     gnames = [f.BIN + h for h in range(H)] + [f.WIN + j * H + h for j in range(D) for h in range(H) if f.win_ok(j, h)]
     for r in range(B):
@@ -429,10 +429,10 @@ def generate_source(D: int, H: int, B: int, L: int) -> str:
     L_ += ["    for k in range(nt):", "        tn = min(T, N - k * T)",
            f"        bx = ox + k * {D * T}", f"        by = oy + k * {2 * D * T}", f"        bd = od + k * {B * H * T}",
            f"        bg = og + k * {D * T}", "        for t in range(tn):"]
-    L_ += [f"{ind}x{j} = W[bx + {j * T} + t]" for j in range(D)] + dr_rows(ind)
+    L_ += [f"{ind}x{j} = WX[bx + {j * T} + t]" for j in range(D)] + dr_rows(ind)
     _made_forward(f, L_, ind, with_out=False)
     for j in range(D):
-        L_ += [f"{ind}s{j} = W[by + {(D + j) * T} + t]", f"{ind}gy{j} = W[bg + {j * T} + t]",
+        L_ += [f"{ind}s{j} = WY[by + {(D + j) * T} + t]", f"{ind}gy{j} = WG[bg + {j * T} + t]",
                f"{ind}do{j} = (gy{j} * x{j} - inv_n / (s{j} + {_SCALE_EPS!r})) * s{j} * (1.0 - s{j})",
                f"{ind}do{D + j} = gy{j}"]
     for c in range(2 * D):
@@ -466,25 +466,25 @@ def generate_source(D: int, H: int, B: int, L: int) -> str:
         for h in hs:
             L_.append(f"{ind}g{f.WIN + j * H + h} += x{j} * dh0_{h}")
         dx = " + ".join(f"w{f.WIN + j * H + h} * dh0_{h}" for h in hs)
-        L_.append(f"{ind}W[bg + {j * T} + t] = gy{j} * (s{j} + {_SCALE_EPS!r})" + (f" + ({dx})" if dx else ""))
+        L_.append(f"{ind}WG[bg + {j * T} + t] = gy{j} * (s{j} + {_SCALE_EPS!r})" + (f" + ({dx})" if dx else ""))
     L_ += [f"    grad[o + {i}] += g{i}" for i in gnames]
     L_ += [""]
     out += L_
 
     # ---- evaluation of one layer (running statistics, no dropout): A rows perm_in -> Bo ; returns sum log prod
-    L_ = ["@numba.njit(**_JIT)", "def made_eval(theta, o, coef, W, oa, pin, ob, nt, N):"]
+    L_ = ["@numba.njit(**_JIT)", "def made_eval(theta, o, coef, WA, oa, pin, WB, ob, nt, N):"]
     _hoist(f, L_, with_out=True)
     for j in range(D):
         L_ += [f"    mu{j} = coef[0, {j}]", f"    sa{j} = coef[1, {j}]", f"    be{j} = coef[2, {j}]",
                f"    r{j} = oa + pin[{j}] * T"]
     L_ += ["    total = 0.0", "    for k in range(nt):", "        tn = min(T, N - k * T)",
            f"        bx = k * {D * T}", "        bo = ob + bx", "        for t in range(tn):"]
-    L_ += [f"{ind}x{j} = W[bx + r{j} + t]" for j in range(D)]
+    L_ += [f"{ind}x{j} = WA[bx + r{j} + t]" for j in range(D)]
     L_ += [f"{ind}dr{r}_{h} = 1.0" for r in range(B) for h in range(H)]
     _made_forward(f, L_, ind, with_out=True)
     for j in range(D):
         L_ += [f"{ind}c{j} = 1.0 / (1.0 + vexp(-o{j})) + {_SCALE_EPS!r}",
-               f"{ind}W[bo + {j * T} + t] = (c{j} * x{j} + o{D + j} - mu{j}) * sa{j} + be{j}"]
+               f"{ind}WB[bo + {j * T} + t] = (c{j} * x{j} + o{D + j} - mu{j}) * sa{j} + be{j}"]
     for g in _prod_groups(D):
         L_.append(f"{ind}total += vlog(" + " * ".join(f"c{j}" for j in g) + ")")
     L_ += ["    return total", ""]
@@ -513,8 +513,12 @@ def loss_grad(theta, W, perms, nt, N, grad, stats):
     """Training-mode mean negative log-likelihood [nats per point] of the tiled canonical data in the XS block 0 of
     the workspace W (workspace_layout) and its gradient (grad is overwritten); the XS and YS blocks receive every
     layer's inputs and outputs, stats (L, 2, D) the batch statistics. perms (L + 1, D): row 0 the data order (not
-    used here), row l + 1 the order after layer l."""
-    oys, odr, og, og2, _ = workspace_layout(nt)
+    used here), row l + 1 the order after layer l.
+
+    Every kernel gets each block as its own view (distinct pointers, so LLVM vectorises with run-time overlap
+    checks); the blocks lie in one allocation at fixed offsets, and theta and grad should too (train_member), so the
+    outcome of those checks, hence the code path and the rounding, cannot depend on where memory was allocated."""
+    oys, odr, og, og2, size = workspace_layout(nt)
     sx = nt * D * T
     sy = nt * 2 * D * T
     sd = nt * B * H * T
@@ -522,15 +526,21 @@ def loss_grad(theta, W, perms, nt, N, grad, stats):
     logdet = 0.0
     for l in range(L):
         o = l * PER
-        logdet += made_forward(theta, o, W, l * sx, oys + l * sy, odr + l * sd, nt, N)
-        logdet += N * bn_forward(theta, o + PER - 2 * D, W, oys + l * sy, (l + 1) * sx, perms[l + 1], nt, N, D,
-                                 stats[l])
-    ss = sum_squares(W, L * sx, nt, N, D, 1.0 / N, og)
+        X = W[l * sx:(l + 1) * sx]
+        Y = W[oys + l * sy:oys + (l + 1) * sy]
+        logdet += made_forward(theta, o, X, 0, Y, 0, W[odr + l * sd:odr + (l + 1) * sd], 0, nt, N)
+        logdet += N * bn_forward(theta, o + PER - 2 * D, Y, 0, W[(l + 1) * sx:(l + 2) * sx], 0, perms[l + 1], nt, N,
+                                 D, stats[l])
+    ss = sum_squares(W[L * sx:(L + 1) * sx], 0, nt, N, D, 1.0 / N, W[og:og2], 0)
     loss = (0.5 * ss - logdet) / N + 0.5 * D * LOG_2PI
     for l in range(L - 1, -1, -1):
         o = l * PER
-        bn_backward(theta, o + PER - 2 * D, W, oys + l * sy, og, og2, perms[l + 1], stats[l], nt, N, D, grad)
-        made_backward(theta, o, W, l * sx, oys + l * sy, odr + l * sd, og2, grad, 1.0 / N, nt, N)
+        Y = W[oys + l * sy:oys + (l + 1) * sy]
+        Ga = W[og:og + sx]
+        Gb = W[og2:og2 + sx]
+        bn_backward(theta, o + PER - 2 * D, Y, 0, Ga, 0, Gb, 0, perms[l + 1], stats[l], nt, N, D, grad)
+        made_backward(theta, o, W[l * sx:(l + 1) * sx], 0, Y, 0, W[odr + l * sd:odr + (l + 1) * sd], 0, Gb, 0, grad,
+                      1.0 / N, nt, N)
         og, og2 = og2, og
     return loss
 
@@ -555,9 +565,9 @@ def eval_mean(theta, running, V, perms, nt, N, coef):
             coef[1, j] = w * iv
             coef[2, j] = theta[obn + D + j]
         ob = sv if l % 2 == 0 else 2 * sv
-        total += made_eval(theta, o, coef, V, oa, perms[l], ob, nt, N)
+        total += made_eval(theta, o, coef, V[oa:oa + sv], 0, perms[l], V[ob:ob + sv], 0, nt, N)
         oa = ob
-    ss = sum_squares(V, oa, nt, N, D, 0.0, -1)
+    ss = sum_squares(V[oa:oa + sv], 0, nt, N, D, 0.0, V[:0], -1)
     return (total - 0.5 * ss) / N + const - 0.5 * D * LOG_2PI
 
 
@@ -571,13 +581,17 @@ def train_member(theta, Xtr, Xva, perms, seed, dropout, momentum, lr, max_iter, 
     nt, ntv = (N + T - 1) // T, (NV + T - 1) // T
     P = theta.shape[0]
     oys, odr, og, og2, size = workspace_layout(nt)
-    W = np.zeros(size)
+    sv = ntv * D * T
+    A = np.zeros(2 * P + size + 3 * sv + 3 * D)  # one allocation: see loss_grad
+    th = A[:P]
+    th[:] = theta
+    grad = A[P:2 * P]
+    W = A[2 * P:2 * P + size]
+    V = A[2 * P + size:2 * P + size + 3 * sv]
+    coef = A[2 * P + size + 3 * sv:].reshape((3, D))
     tile_rows(Xtr, perms[0], W[:nt * D * T])
     W[odr:og] = 1.0
-    V = np.zeros(3 * ntv * D * T)
-    tile_rows(Xva, np.arange(D), V[:ntv * D * T])
-    coef = np.empty((3, D))
-    grad = np.zeros(P)
+    tile_rows(Xva, np.arange(D), V[:sv])
     m1 = np.zeros(P)
     m2 = np.zeros(P)
     stats = np.empty((L, 2, D))
@@ -594,20 +608,21 @@ def train_member(theta, Xtr, Xva, perms, seed, dropout, momentum, lr, max_iter, 
     for it in range(1, max_iter + 1):
         if dropout > 0.0:
             counter = dropout_fill(W, odr, og - odr, key, counter, threshold, scale)
-        loss_grad(theta, W, perms, nt, N, grad, stats)
+        loss_grad(th, W, perms, nt, N, grad, stats)
         for a in range(L):
             for s in range(2):
                 for j in range(D):
                     running[a, s, j] += momentum * (stats[a, s, j] - running[a, s, j])
-        adam_step(theta, grad, m1, m2, it, lr)
-        val = eval_mean(theta, running, V, perms, ntv, NV, coef)
+        adam_step(th, grad, m1, m2, it, lr)
+        val = eval_mean(th, running, V, perms, ntv, NV, coef)
         if val > best_val:
             best_val = val
             best_it = it
-            best_theta[:] = theta
+            best_theta[:] = th
             best_running[:] = running
         elif it - best_it >= patience:
             break
+    theta[:] = th
     return best_val, best_it, it
 
 
