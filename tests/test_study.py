@@ -187,7 +187,13 @@ def test_summary_against_numpy(reference):
     row = s[(s.fraction_index == 1) & (s.metric == "loglik_front")].iloc[0]
     assert row["nf_median"] == pytest.approx(np.median(g))
     assert row["nf_q75"] == pytest.approx(np.quantile(g, 0.75))
-    assert row["truth_median"] == pytest.approx(t["true_probability"].iloc[0]) or row["metric"] != "probability"
+    assert row["truth_median"] == pytest.approx(np.median(t[(t.fraction_index == 1) & (t.estimator == "nf")]
+                                                          ["true_loglik_front"]))
+    risk = s[s.metric == "probability"]
+    assert np.allclose(risk["truth_median"], t["true_probability"].iloc[0])
+    p = metrics.mann_whitney(t[(t.fraction_index == 0) & (t.estimator == "kde")]["probability"],
+                             t[(t.fraction_index == 0) & (t.estimator == "nf")]["probability"])
+    assert risk["p_value"].iloc[0] == pytest.approx(p)
 
 
 def test_figures_and_report(reference, tmp_path):

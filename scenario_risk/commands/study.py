@@ -48,6 +48,8 @@ def register(subparsers) -> None:
                    help="known density of the data: synthetic = SyntheticWorld(); auto: synthetic for the "
                    "bundled set, none for --data")
     p.add_argument("--max-units", type=_positive, default=None, help="stop after this many units (resume later)")
+    p.add_argument("--report-only", action="store_true",
+                   help="run nothing: tables, figures and report of the units finished so far")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=run)
 
@@ -100,7 +102,7 @@ def run(args: argparse.Namespace) -> int:
     start = time.perf_counter()
     result = run_study(preset, X, out, world=world, true_probability=true_p, true_std_error=true_se,
                        data_name=name, workers=args.workers, scheduler=args.scheduler,
-                       progress=not args.quiet, max_units=args.max_units)
+                       progress=not args.quiet, max_units=0 if args.report_only else args.max_units)
     done = result.skipped + result.ran
     if result.table is None:
         print(f"study {preset.name}: no unit finished; rerun with --out {out} to resume", file=sys.stderr)

@@ -115,7 +115,7 @@ def summarize(df: pd.DataFrame) -> pd.DataFrame:
                 q = np.quantile(v, [0.25, 0.5, 0.75]) if v.size else [np.nan] * 3
                 row.update({f"{est}_median": q[1], f"{est}_q25": q[0], f"{est}_q75": q[2], f"{est}_n": v.size})
             t = g[truth].to_numpy(dtype=float)
-            row["truth_median"] = float(np.median(t)) if np.isfinite(t).any() else np.nan
+            row["truth_median"] = float(np.nanmedian(t)) if np.isfinite(t).any() else np.nan
             row["p_value"] = metrics.mann_whitney(g.loc[g["estimator"] == "kde", metric],
                                                   g.loc[g["estimator"] == "nf", metric])
             rows.append(row)

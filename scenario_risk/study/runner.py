@@ -85,7 +85,7 @@ def execute(
     """Run every unfinished unit of the study in `folder`; returns (units skipped, units run now).
 
     max_units: stop once this many units have been written in this call (the tasks still in flight are
-    dropped, as if the study had been killed).
+    dropped, as if the study had been killed); 0: run nothing (only the tables of the units done).
     """
     tasks = plan(context.preset)
     done = folder.done()
@@ -106,7 +106,7 @@ def execute(
         return max_units is not None and ran >= max_units
 
     try:
-        if not todo:
+        if not todo or max_units == 0:
             return skipped, 0
         if scheduler is not None:
             _execute_dask(context, todo, scheduler, record)
@@ -125,13 +125,24 @@ def _execute_pool(context, todo, workers, record) -> None:
     # spawn, not fork: the parent may already run OpenMP threads (torch, numba), which a fork would break
     pool = cf.ProcessPoolExecutor(max_workers=min(workers, len(todo)), mp_context=mp.get_context("spawn"),
                                   initializer=_init_worker, initargs=(context,))
+    stopped = False
     try:
         futures = [pool.submit(_run_in_worker, task, skip) for task, skip in todo]
         for fut in cf.as_completed(futures):
             if record(fut.result()):
+                stopped = True
                 break
+    except BaseException:
+        stopped = True
+        raise
     finally:
-        pool.shutdown(wait=True, cancel_futures=True)
+        # on a stop (max_units, Ctrl-C, an error) the tasks in flight are dropped, not awaited: a task already
+        # handed to a worker cannot be cancelled, so its process is ended (a private attribute, read defensively)
+        workers = list((getattr(pool, "_processes", None) or {}).values()) if stopped else []
+        pool.shutdown(wait=not stopped, cancel_futures=True)
+        for proc in workers:
+            if proc.is_alive():
+                proc.terminate()
 
 
 def _execute_dask(context, todo, scheduler, record) -> None:
