@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import os
+import signal
 import subprocess
 import sys
 import time
@@ -231,12 +232,12 @@ def test_cli_killed_study_resumes_to_the_same_table(tmp_path):
     """A real kill: SIGKILL the command once two unit files exist, rerun, compare with an uninterrupted run."""
     cmd = [sys.executable, "-m", "scenario_risk", "study", "--preset", "smoke", "--workers", "2", "--quiet"]
     subprocess.run(cmd + ["--out", str(tmp_path / "ref")], check=True, timeout=300)
-    proc = subprocess.Popen(cmd + ["--out", str(tmp_path / "killed")])
+    proc = subprocess.Popen(cmd + ["--out", str(tmp_path / "killed")], start_new_session=True)
     units = tmp_path / "killed" / "units"
     deadline = time.time() + 240
     while time.time() < deadline and len(list(units.glob("f*.parquet"))) < 2:
         time.sleep(0.05)
-    proc.kill()
+    os.killpg(proc.pid, signal.SIGKILL)  # the command and its worker processes, like a lost machine
     proc.wait()
     n_done = len(list(units.glob("f*.parquet")))
     assert 2 <= n_done < 4
