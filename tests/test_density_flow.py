@@ -62,6 +62,23 @@ def test_numba_loss_gradient_and_statistics_equal_torch_autograd(d: int) -> None
     assert val == pytest.approx(lp_eval.mean().item(), rel=1e-12)
 
 
+def test_numba_gradient_is_bitwise_reproducible_wherever_memory_lies() -> None:
+    # the vectorised loops check for overlapping arrays at run time; with every block in one allocation the outcome
+    # (and so the rounding) cannot depend on addresses
+    layout, params, _, degrees = _random_member(3, 4)
+    theta = torch.cat([t.detach().reshape(-1) for t in F._flat(params)]).numpy()
+    X = np.random.default_rng(2).normal(size=(300, 3))
+    drops = (np.random.default_rng(3).random((layout.L, layout.B, 300, layout.H)) < 0.8) / 0.8
+    ref = F._numba_loss_grad(layout, theta, degrees, X, drops)
+    keep = []
+    for k in range(6):
+        keep.append(np.ones(1 + 37 * k))  # move the allocator along
+        loss, grad, stats = F._numba_loss_grad(layout, theta, degrees, X, drops)
+        assert loss == ref[0]
+        np.testing.assert_array_equal(grad, ref[1])
+        np.testing.assert_array_equal(stats, ref[2])
+
+
 def test_vectorised_exp_and_log_are_accurate_to_rounding() -> None:
     K = F.flow_kernels
     x = np.concatenate([np.linspace(-745, 745, 20001), np.random.default_rng(0).normal(size=5000) * 30])

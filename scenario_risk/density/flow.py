@@ -14,6 +14,12 @@ batched matrix products (torch.baddbmm); one Adam update, one snapshot of the be
 stopping test per iteration serve all members; stopped members are dropped from the batch as training goes.
 The permutations are folded into the autoregressive masks (a permuted input order is the same as permuted input
 degrees, and batch norm and the base density are per-feature), so no tensor is ever permuted.
+
+On the CPU the default trainer is "numba" instead (flow_kernels): code generated per (d, H, B, L) keeps one point's
+MADE in registers and vectorises across points; the permutations are moved into the data (batch norm reads its rows
+in the next layer's order), which makes every mask a compile-time constant, so masked weights cost nothing; one
+member per thread. Same model, split, initialisation and protocol as the torch trainer (tests compare losses and
+gradients with torch autograd to ~1e-15); only the dropout noise stream differs.
 """
 
 from __future__ import annotations
@@ -295,16 +301,18 @@ def _numba_loss_grad(layout: "_Layout", theta: np.ndarray, degrees: np.ndarray, 
     N = X.shape[0]
     nt = (N + T - 1) // T
     oys, odr, og, og2, size = mod.workspace_layout(nt)
-    W = np.zeros(size)
+    P = idx.shape[0]
+    A = np.zeros(2 * P + size)  # one allocation, as in the trainer: the code path cannot depend on addresses
+    theta_c, grad_c, W = A[:P], A[P : 2 * P], A[2 * P :]
+    theta_c[:] = theta[idx]
     flow_kernels.tile_rows(np.ascontiguousarray(X, dtype=np.float64), perms[0], W[: nt * d * T])
     DR = np.ones((L, nt, B * H, T))
     if drops is not None:
         for n in range(N):
             DR[:, n // T, :, n % T] = drops[:, :, n, :].reshape(L, B * H)
     W[odr:og] = DR.reshape(-1)
-    grad_c = np.empty(idx.shape[0])
     stats = np.empty((L, 2, d))
-    loss = mod.loss_grad(np.ascontiguousarray(theta[idx]), W, perms, nt, N, grad_c, stats)
+    loss = mod.loss_grad(theta_c, W, perms, nt, N, grad_c, stats)
     grad = np.empty_like(grad_c)
     grad[idx] = grad_c
     return float(loss), grad, _running_to_torch_order(stats, degrees)
