@@ -32,7 +32,7 @@ DEC_CAP = 0.774 * 9.81
 """Deceleration cap [m/s^2]."""
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _ramp(d: float, d_safe: float, d_unsafe: float) -> float:
     """0 above the safe distance, 1 below the unsafe one, linear in between."""
     if d > d_safe:
@@ -44,7 +44,7 @@ def _ramp(d: float, d_safe: float, d_unsafe: float) -> float:
     return (d - d_safe) / (d_unsafe - d_safe)
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def pfs_scalar(gap: float, ego_speed: float, lead_speed: float) -> float:
     """Proactive fuzzy safety in [0, 1]; gap [m] bumper to bumper, speeds [m/s]."""
     d = gap - MARGIN_D_M
@@ -54,7 +54,7 @@ def pfs_scalar(gap: float, ego_speed: float, lead_speed: float) -> float:
     return _ramp(d, d_safe, d_unsafe)
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def cfs_scalar(gap: float, ego_speed: float, lead_speed: float, ego_accel: float) -> float:
     """Critical fuzzy safety in [0, 1]; gap [m], speeds [m/s], ego acceleration [m/s^2]."""
     if ego_speed <= lead_speed:
@@ -70,7 +70,7 @@ def cfs_scalar(gap: float, ego_speed: float, lead_speed: float, ego_accel: float
     return _ramp(gap, d_safe, d_unsafe)
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def is_relevant(rel_x: float, lateral_gap: float, ego_speed: float, lead_speed: float, lateral_speed: float) -> bool:
     """Whether the other vehicle matters to the ego; rel_x = x_c - x_e [m], lateral_gap = |y_c| - W [m]."""
     if rel_x < 0.0:  # ego ahead
@@ -85,7 +85,7 @@ def is_relevant(rel_x: float, lateral_gap: float, ego_speed: float, lead_speed: 
     return True
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def fsm_decide(
     gap: float,
     lateral_gap: float,
@@ -128,7 +128,7 @@ _EGO_V, _OTHER_V, _OTHER_VY = OBS_INDEX["ego_speed"], OBS_INDEX["other_speed"], 
 _EGO_A = OBS_INDEX["ego_accel"]
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _act_batch(obs: np.ndarray, reaction_s: np.ndarray, dec: np.ndarray, out: np.ndarray) -> None:
     for i in range(obs.shape[0]):
         o = obs[i]

@@ -31,7 +31,7 @@ X_E, V_E, A_E, X_C, Y_C, U_C, VY, MIN_TTC, IMPACT, COLLIDED, DONE, STEPS = range
 N_STATE = 12
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def step_run(
     x_e: float, v_e: float, x_c: float, y_c: float, u_c: float, vy: float, accel: float
 ) -> tuple[float, float, float, float, float, bool, float]:
@@ -49,40 +49,63 @@ def step_run(
     return x_e_new, v_e_new, a_e, x_c_new, y_c_new, False, ttc
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
+def initial_run(params: np.ndarray) -> tuple[float, float, float, float, float, float, float]:
+    """(x_e, v_e, x_c, y_c, u_c, vy, min_ttc) at t = 0 for parameters (ego_speed, cutin_speed, lateral_speed,
+    distance)."""
+    x_e, x_c, y_c = initial_state(params[3])
+    v_e, u_c, vy = params[0], params[1], params[2]
+    return x_e, v_e, x_c, y_c, u_c, vy, time_to_collision(x_c - x_e, v_e, u_c, y_c, current_lateral_speed(y_c, vy))
+
+
+@njit(cache=True, error_model="numpy")
 def reset_run(state: np.ndarray, params: np.ndarray) -> None:
     """Initial state row (N_STATE,) of the run with parameters (ego_speed, cutin_speed, lateral_speed, distance)."""
-    x_e, x_c, y_c = initial_state(params[3])
-    state[X_E], state[V_E], state[A_E] = x_e, params[0], 0.0
-    state[X_C], state[Y_C], state[U_C], state[VY] = x_c, y_c, params[1], params[2]
-    state[MIN_TTC] = time_to_collision(x_c - x_e, params[0], params[1], y_c, current_lateral_speed(y_c, params[2]))
+    x_e, v_e, x_c, y_c, u_c, vy, min_ttc = initial_run(params)
+    state[X_E], state[V_E], state[A_E] = x_e, v_e, 0.0
+    state[X_C], state[Y_C], state[U_C], state[VY] = x_c, y_c, u_c, vy
+    state[MIN_TTC] = min_ttc
     state[IMPACT] = 0.0
     state[COLLIDED] = 0.0
     state[DONE] = 0.0
     state[STEPS] = 0.0
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
+def advance_run(
+    x_e: float, v_e: float, x_c: float, y_c: float, u_c: float, vy: float, min_ttc: float, steps: int,
+    accel: float, early_termination: bool,
+) -> tuple[float, float, float, float, float, float, int, bool, float, bool, bool]:
+    """One step of a run with its records: step_run, the running min TTC, the end of the run.
+
+    Returns (x_e, v_e, a_e, x_c, y_c, min_ttc, steps, collided, impact_speed, terminated, truncated).
+    """
+    x_e, v_e, a_e, x_c, y_c, collided, ttc = step_run(x_e, v_e, x_c, y_c, u_c, vy, accel)
+    steps += 1
+    min_ttc = min(min_ttc, ttc)
+    impact = v_e - u_c if collided else 0.0
+    terminated = collided or (early_termination and outcome_is_settled(x_c - x_e, v_e, u_c))
+    truncated = not terminated and steps >= HORIZON_STEPS
+    return x_e, v_e, a_e, x_c, y_c, min_ttc, steps, collided, impact, terminated, truncated
+
+
+@njit(cache=True, error_model="numpy")
 def _record_step(state: np.ndarray, accel: float, early_termination: bool) -> tuple[bool, bool]:
-    """Step one run in place; returns (terminated, truncated)."""
-    x_e, v_e, a_e, x_c, y_c, collided, ttc = step_run(
-        state[X_E], state[V_E], state[X_C], state[Y_C], state[U_C], state[VY], accel
-    )
+    """Step one run of the state array in place; returns (terminated, truncated)."""
+    x_e, v_e, a_e, x_c, y_c, min_ttc, steps, collided, impact, terminated, truncated = advance_run(
+        state[X_E], state[V_E], state[X_C], state[Y_C], state[U_C], state[VY], state[MIN_TTC], int(state[STEPS]),
+        accel, early_termination,
+    )  # fmt: skip
     state[X_E], state[V_E], state[A_E], state[X_C], state[Y_C] = x_e, v_e, a_e, x_c, y_c
-    state[STEPS] += 1.0
-    if ttc < state[MIN_TTC]:
-        state[MIN_TTC] = ttc
-    terminated = collided or (early_termination and outcome_is_settled(x_c - x_e, v_e, state[U_C]))
+    state[MIN_TTC], state[STEPS] = min_ttc, float(steps)
     if collided:
-        state[COLLIDED] = 1.0
-        state[IMPACT] = v_e - state[U_C]
-    truncated = not terminated and state[STEPS] >= HORIZON_STEPS
+        state[COLLIDED], state[IMPACT] = 1.0, impact
     if terminated or truncated:
         state[DONE] = 1.0
     return terminated, truncated
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def reset_batch(state: np.ndarray, params: np.ndarray, mask: np.ndarray, obs: np.ndarray) -> None:
     """Reset the runs where mask is True and write their observations."""
     for i in range(state.shape[0]):
@@ -92,7 +115,7 @@ def reset_batch(state: np.ndarray, params: np.ndarray, mask: np.ndarray, obs: np
             write_observation(obs[i], s[X_E], s[V_E], s[A_E], s[X_C], s[Y_C], s[U_C], s[VY])
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def step_batch(
     state: np.ndarray,
     actions: np.ndarray,
@@ -112,41 +135,32 @@ def step_batch(
         write_observation(obs[i], s[X_E], s[V_E], s[A_E], s[X_C], s[Y_C], s[U_C], s[VY])
 
 
-@njit(cache=True)
-def _rollout_run(params: np.ndarray, state: np.ndarray) -> None:
-    """Run the FSM on one parameter row to the end, in the state row given."""
-    reset_run(state, params)
-    reaction_s, dec = TAU_S, 0.0
-    while state[DONE] == 0.0:
-        rel_x = state[X_C] - state[X_E]
+@njit(cache=True, error_model="numpy")
+def rollout_run(params: np.ndarray) -> tuple[bool, float, float]:
+    """Run the FSM on one parameter row to its end: (collision, min_ttc [s], impact_speed [m/s]).
+
+    The same steps as the vector env with the FSM policy, on local scalars rather than a state row.
+    """
+    x_e, v_e, x_c, y_c, u_c, vy, min_ttc = initial_run(params)
+    a_e, reaction_s, dec, steps = 0.0, TAU_S, 0.0, 0
+    while True:
+        rel_x = x_c - x_e
         accel, reaction_s, dec = fsm_decide(
-            abs(rel_x) - LENGTH_M,
-            abs(state[Y_C]) - WIDTH_M,
-            rel_x,
-            state[V_E],
-            state[U_C],
-            current_lateral_speed(state[Y_C], state[VY]),
-            state[A_E],
-            reaction_s,
-            dec,
+            abs(rel_x) - LENGTH_M, abs(y_c) - WIDTH_M, rel_x, v_e, u_c, current_lateral_speed(y_c, vy), a_e,
+            reaction_s, dec,
+        )  # fmt: skip
+        x_e, v_e, a_e, x_c, y_c, min_ttc, steps, collided, impact, terminated, truncated = advance_run(
+            x_e, v_e, x_c, y_c, u_c, vy, min_ttc, steps, accel, True
         )
-        _record_step(state, accel, True)
+        if terminated or truncated:
+            return collided, min_ttc, impact
 
 
-_BLOCK = 256  # rows per parallel task: one scratch state per task, not per row
-
-
-@njit(cache=True, parallel=True)
+@njit(cache=True, parallel=True, error_model="numpy")
 def rollout_batch(params: np.ndarray, collided: np.ndarray, min_ttc: np.ndarray, impact: np.ndarray) -> None:
     """Run the FSM on every parameter row (n, 4) to the end; writes the (n,) outcomes."""
-    n = params.shape[0]
-    for b in prange((n + _BLOCK - 1) // _BLOCK):
-        state = np.empty(N_STATE)
-        for i in range(b * _BLOCK, min(n, (b + 1) * _BLOCK)):
-            _rollout_run(params[i], state)
-            collided[i] = state[COLLIDED] != 0.0
-            min_ttc[i] = state[MIN_TTC]
-            impact[i] = state[IMPACT]
+    for i in prange(params.shape[0]):
+        collided[i], min_ttc[i], impact[i] = rollout_run(params[i])
 
 
 def new_state(n: int) -> np.ndarray:

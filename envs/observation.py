@@ -20,7 +20,7 @@ OBS_INDEX: dict[str, int] = {name: k for k, name in enumerate(OBS_FIELDS)}
 OBS_DIM = len(OBS_FIELDS)
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def write_observation(
     out: np.ndarray, x_e: float, v_e: float, a_e: float, x_c: float, y_c: float, u_c: float, vy: float
 ) -> None:

@@ -23,38 +23,38 @@ LANE_WIDTH_M = 3.5
 """Lane width [m]; the cutting-in vehicle starts on the adjacent lane centre, y = 3.5 m."""
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def initial_state(distance: float) -> tuple[float, float, float]:
     """(x_e, x_c, y_c) [m] at t = 0 for a bumper-to-bumper gap `distance` [m]."""
     return 0.0, distance + LENGTH_M, LANE_WIDTH_M
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def current_lateral_speed(y_c: float, vy: float) -> float:
     """Lateral speed [m/s] of the cutting-in vehicle in a state: vy until it is on the ego lane centre, then 0."""
     return vy if y_c > 0.0 else 0.0
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def advance_ego(x_e: float, v_e: float, accel: float) -> tuple[float, float]:
     """One semi-implicit Euler step of the ego: the new speed max(v + a dt, 0) moves the vehicle."""
     v_next = max(v_e + accel * DT_S, 0.0)
     return x_e + v_next * DT_S, v_next
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def advance_cutin(x_c: float, y_c: float, u_c: float, vy: float) -> tuple[float, float]:
     """One step of the cutting-in vehicle: constant speeds, stopping exactly on the ego lane centre."""
     return x_c + u_c * DT_S, max(y_c - current_lateral_speed(y_c, vy) * DT_S, 0.0)
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def boxes_overlap(dx: float, y_c: float) -> bool:
     """Axis-aligned boxes overlap (strictly), dx = x_c - x_e [m], y_c the lateral offset [m]."""
     return abs(y_c) - WIDTH_M < 0.0 and abs(dx) - LENGTH_M < 0.0
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def time_to_collision(dx: float, v_e: float, u_c: float, y_c: float, vy_now: float) -> float:
     """2-D time-to-collision [s] at constant velocities; +inf if the boxes would never overlap.
 
@@ -81,7 +81,7 @@ def time_to_collision(dx: float, v_e: float, u_c: float, y_c: float, vy_now: flo
     return start if start < lon_hi else math.inf
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def outcome_is_settled(dx: float, v_e: float, u_c: float) -> bool:
     """True when no later step can change any outcome, for an ego that never speeds up (such as the FSM).
 
