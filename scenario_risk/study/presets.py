@@ -98,16 +98,14 @@ class Preset:
 
 PRESETS: dict[str, Preset] = {
     # The paper's design: 30 x 50 units, the exact flow protocol, N_MC = N_IS = 10 000, N_C = 200; the flows of
-    # ten repetitions go to one fit_flows call (the batched torch trainer: measured 1.6-1.8 times less CPU per
-    # flow than one at a time; the numba CPU trainer, the default on a CPU, trains members independently).
+    # ten repetitions go to one fit_flows call (one compiled-kernel load and one thread pool for 40 members).
     "paper": Preset(name="paper", fractions=paper_fractions(), repetitions=50, flow_group=10),
-    # A few minutes on two cores: five of the paper's fractions, four repetitions, a shortened flow protocol
-    # (one initialisation, at most 1000 iterations, patience 50) and the full risk budget.
+    # A few minutes on two cores: five of the paper's fractions, four repetitions, the exact flow protocol and
+    # the full risk budget.
     "quick": Preset(
         name="quick",
         fractions=tuple(paper_fractions()[i] for i in (0, 7, 14, 22, 29)),
         repetitions=4,
-        flow=(("n_init", 1), ("max_iter", 1000), ("patience", 50)),
         flow_group=2,
     ),
     # Seconds: for tests and for trying the machinery.
