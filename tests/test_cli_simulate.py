@@ -37,3 +37,17 @@ def test_gif_and_png_strip(tmp_path):
     with pytest.raises(ValueError, match=r"\.gif or \.png"):
         save(frames, tmp_path / "cutin.mp4")
     assert sorted(p.name for p in tmp_path.iterdir()) == ["cutin.gif", "cutin.png"]  # no temporary left over
+
+
+@pytest.mark.parametrize("text, value", [("10000", 10000), ("1e4", 10000), ("1_000", 1000), ("0", None), ("2.5", None),
+                                         ("1e400", None), ("nan", None), ("ten", None)])
+def test_whole_number_argument(text, value):
+    import argparse
+
+    from scenario_risk.commands.arguments import whole_number
+
+    if value is None:
+        with pytest.raises(argparse.ArgumentTypeError, match="whole number"):
+            whole_number(1)(text)
+    else:
+        assert whole_number(1)(text) == value

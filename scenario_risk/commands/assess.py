@@ -14,30 +14,11 @@ import time
 import warnings
 from pathlib import Path
 
+from scenario_risk.commands.arguments import whole_number
 from scenario_risk.errors import InputError
 
 DENSITIES = ("kde", "nf")
 RUNS_FILE, SUMMARY_FILE, PLOT_FILE = "runs.parquet", "summary.json", "assessment.png"
-
-
-def _count(text: str) -> int:
-    try:
-        value = int(float(text)) if any(c in text.lower() for c in "e.") else int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a whole number, got {text!r}") from None
-    if value < 1 or (("e" in text.lower() or "." in text) and float(text) != value):
-        raise argparse.ArgumentTypeError(f"expected a whole number >= 1, got {text!r}")
-    return value
-
-
-def _bootstraps(text: str) -> int:
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a whole number, got {text!r}") from None
-    if value < 0:
-        raise argparse.ArgumentTypeError(f"expected a number >= 0, got {text!r}")
-    return value
 
 
 def register(subparsers) -> None:
@@ -52,10 +33,10 @@ def register(subparsers) -> None:
     p.add_argument("--density", choices=DENSITIES, default="kde", help="exposure density (default kde)")
     p.add_argument("--method", choices=("adaptive", "paper"), default="adaptive",
                    help="adaptive (default): staged, defensive IS; paper: the study's one-stage procedure")
-    p.add_argument("--n-mc", type=_count, default=10_000, help="crude Monte Carlo runs (default 10000)")
-    p.add_argument("--n-critical", type=_count, default=200, help="critical runs for the IS density (default 200)")
-    p.add_argument("--n-is", type=_count, default=10_000, help="importance-sampling runs (default 10000)")
-    p.add_argument("--bootstrap", type=_bootstraps, default=0, metavar="B",
+    p.add_argument("--n-mc", type=whole_number(1), default=10_000, help="crude Monte Carlo runs (default 10000)")
+    p.add_argument("--n-critical", type=whole_number(1), default=200, help="critical runs for the IS density (default 200)")
+    p.add_argument("--n-is", type=whole_number(1), default=10_000, help="importance-sampling runs (default 10000)")
+    p.add_argument("--bootstrap", type=whole_number(0), default=0, metavar="B",
                    help="refit the density on B bootstrap resamples of the data (data uncertainty; default 0)")
     p.add_argument("--seed", type=int, default=0, help="seed of every draw (default 0)")
     p.add_argument("--out", type=Path, default=None,

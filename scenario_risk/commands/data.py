@@ -8,17 +8,8 @@ import shlex
 import sys
 from pathlib import Path
 
+from scenario_risk.commands.arguments import whole_number
 from scenario_risk.errors import InputError
-
-
-def _positive_int(text: str) -> int:
-    try:
-        value = int(float(text)) if "e" in text.lower() else int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a whole number, got {text!r}") from None
-    if value < 1:
-        raise argparse.ArgumentTypeError(f"expected a number >= 1, got {text!r}")
-    return value
 
 
 def register(subparsers) -> None:
@@ -26,7 +17,7 @@ def register(subparsers) -> None:
     sub = parser.add_subparsers(dest="data_command", required=True, parser_class=type(parser))
 
     syn = sub.add_parser("synthetic", help="write n exact draws of the synthetic world as a parameter table")
-    syn.add_argument("--n", type=_positive_int, required=True, help="number of cut-ins")
+    syn.add_argument("--n", type=whole_number(1), required=True, help="number of cut-ins")
     syn.add_argument("--seed", type=int, required=True, help="seed of the draws (the bundled set: 2916)")
     syn.add_argument("--out", type=Path, required=True, help="output table, .csv or .parquet")
     syn.set_defaults(func=run_synthetic)
@@ -34,9 +25,9 @@ def register(subparsers) -> None:
     risk = sub.add_parser(
         "true-risk", help="crude Monte Carlo of the world's true FSM collision probability (and its entropy)"
     )
-    risk.add_argument("--n-runs", type=_positive_int, default=10_000_000, help="simulated runs (default 1e7)")
+    risk.add_argument("--n-runs", type=whole_number(1), default=10_000_000, help="simulated runs (default 1e7)")
     risk.add_argument("--seed", type=int, default=1, help="seed of the draws (default 1)")
-    risk.add_argument("--chunk", type=_positive_int, default=1_000_000, help="runs per batch (memory bound)")
+    risk.add_argument("--chunk", type=whole_number(1), default=1_000_000, help="runs per batch (memory bound)")
     risk.add_argument("--out", type=Path, default=None, help="write the metadata JSON there (the bundled one: "
                       "scenario_risk/data/bundled/cutins.json); default: print it")  # fmt: skip
     risk.set_defaults(func=run_true_risk)

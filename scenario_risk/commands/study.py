@@ -9,17 +9,8 @@ import time
 import warnings
 from pathlib import Path
 
+from scenario_risk.commands.arguments import whole_number
 from scenario_risk.errors import InputError
-
-
-def _positive(text: str) -> int:
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a whole number, got {text!r}") from None
-    if value < 1:
-        raise argparse.ArgumentTypeError(f"expected a whole number >= 1, got {text!r}")
-    return value
 
 
 def register(subparsers) -> None:
@@ -39,15 +30,15 @@ def register(subparsers) -> None:
     p.add_argument("--out", type=Path, default=None, help="study folder (default: study-PRESET)")
     p.add_argument("--scheduler", default=None, metavar="ADDRESS",
                    help="run the units on this dask.distributed scheduler (e.g. tcp://host:8786)")
-    p.add_argument("--workers", type=_positive, default=min(2, os.cpu_count() or 1),
+    p.add_argument("--workers", type=whole_number(1), default=min(2, os.cpu_count() or 1),
                    help="local worker processes without --scheduler (default: 2)")
     p.add_argument("--seed", type=int, default=None, help="study seed (default: the preset's, 0)")
-    p.add_argument("--flow-group", type=_positive, default=None,
+    p.add_argument("--flow-group", type=whole_number(1), default=None,
                    help="repetitions whose flows train in one batched run (default: the preset's)")
     p.add_argument("--truth", choices=("auto", "synthetic", "none"), default="auto",
                    help="known density of the data: synthetic = SyntheticWorld(); auto: synthetic for the "
                    "bundled set, none for --data")
-    p.add_argument("--max-units", type=_positive, default=None, help="stop after this many units (resume later)")
+    p.add_argument("--max-units", type=whole_number(1), default=None, help="stop after this many units (resume later)")
     p.add_argument("--report-only", action="store_true",
                    help="run nothing: tables, figures and report of the units finished so far")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
