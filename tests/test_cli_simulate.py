@@ -44,7 +44,7 @@ def test_gif_and_png_strip(tmp_path):
 def test_whole_number_argument(text, value):
     import argparse
 
-    from scenario_risk.commands.arguments import whole_number
+    from scenario_risk.commands.common import whole_number
 
     if value is None:
         with pytest.raises(argparse.ArgumentTypeError, match="whole number"):

@@ -14,7 +14,7 @@ import time
 import warnings
 from pathlib import Path
 
-from scenario_risk.commands.arguments import whole_number
+from scenario_risk.commands.common import load_parameters, whole_number
 from scenario_risk.errors import InputError
 
 DENSITIES = ("kde", "nf")
@@ -56,19 +56,6 @@ def _check_out(out: Path | None) -> None:
         raise InputError(f"--out {out}: cannot write there")
 
 
-def _load(path: Path | None):
-    from envs.params import PARAM_NAMES
-    from scenario_risk.data import bundled, load
-
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")
-        df = bundled() if path is None else load(path)
-    missing = [c for c in PARAM_NAMES if c not in df.columns]
-    if missing:
-        raise InputError(f"{path}: missing column {', '.join(missing)}: assess needs all of {', '.join(PARAM_NAMES)}")
-    return df[list(PARAM_NAMES)].to_numpy(dtype=float)
-
-
 def _fitter(kind: str, seed: int):
     if kind == "kde":
         from scenario_risk.density import KDE
@@ -88,7 +75,7 @@ def run(args: argparse.Namespace) -> int:
     except ValueError as exc:
         raise InputError(str(exc).replace("n_critical", "--n-critical").replace("n_mc", "--n-mc")) from None
     _check_out(args.out)
-    X = _load(args.data)
+    X = load_parameters(args.data, "assess")
     progress = not args.quiet
     say = (lambda msg: print(msg, file=sys.stderr)) if progress else (lambda msg: None)
 

@@ -8,7 +8,7 @@ import shlex
 import sys
 from pathlib import Path
 
-from scenario_risk.commands.arguments import whole_number
+from scenario_risk.commands.common import whole_number
 from scenario_risk.errors import InputError
 
 

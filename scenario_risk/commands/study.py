@@ -6,10 +6,9 @@ import argparse
 import os
 import sys
 import time
-import warnings
 from pathlib import Path
 
-from scenario_risk.commands.arguments import whole_number
+from scenario_risk.commands.common import load_parameters, whole_number
 from scenario_risk.errors import InputError
 
 
@@ -45,19 +44,6 @@ def register(subparsers) -> None:
     p.set_defaults(func=run)
 
 
-def _load(path: Path | None):
-    from envs.params import PARAM_NAMES
-    from scenario_risk.data import bundled, load
-
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")
-        df = bundled() if path is None else load(path)
-    missing = [c for c in PARAM_NAMES if c not in df.columns]
-    if missing:
-        raise InputError(f"{path}: missing column {', '.join(missing)}: the study needs all of {', '.join(PARAM_NAMES)}")
-    return df[list(PARAM_NAMES)].to_numpy(dtype=float)
-
-
 def _check_out(out: Path) -> None:
     if out.exists() and not out.is_dir():
         raise InputError(f"--out {out}: exists and is not a folder")
@@ -80,7 +66,7 @@ def run(args: argparse.Namespace) -> int:
         preset = preset.with_(flow_group=args.flow_group)
     out = args.out if args.out is not None else Path(f"study-{preset.name}")
     _check_out(out)
-    X = _load(args.data)  # before anything is written: a bad file leaves no folder behind
+    X = load_parameters(args.data, "the study")  # before anything is written: a bad file leaves no folder behind
     world = None
     true_p = true_se = float("nan")
     if args.truth == "synthetic" or (args.truth == "auto" and args.data is None):
