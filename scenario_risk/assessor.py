@@ -36,7 +36,7 @@ from scipy import special
 from scenario_risk import sampling
 from scenario_risk.sampling import Density, Estimate, Mixture
 
-METHODS = ("adaptive", "paper")
+METHODS = ("auto", "adaptive", "paper")
 OUTCOMES = ("collision", "min_ttc", "impact_speed")
 
 # k-hat above this: the weights' tail is too heavy for the normal interval (Vehtari et al. 2024).
@@ -47,6 +47,12 @@ MIN_COLLISIONS = 20
 MIN_CRITICAL_COLLISIONS = 20
 # Fewer collisions than this among the runs that shaped the importance density: it extrapolates from near misses.
 MIN_SHAPING_COLLISIONS = 5
+# method="auto": the precision it aims for when none is given (95 % half-width / P), and its default cap on runs.
+AUTO_REL_ERROR = 0.05
+DEFAULT_MAX_SIMULATIONS = 10_000_000
+# Crude Monte Carlo runs method="auto" may spend when the default simulator (the fused FSM rollout, about a
+# million runs a second) is used; a user's simulator or policy is taken to be expensive (0) unless told otherwise.
+FAST_CRUDE_LIMIT = 5_000_000
 
 
 class RiskWarning(UserWarning):
@@ -115,13 +121,17 @@ class Adaptive:
 
 @dataclass(frozen=True, eq=False)
 class RiskEstimate:
-    """P(collision) under the exposure density, with its uncertainty and diagnostics.
+    """P(collision) per scenario under the exposure density, with its uncertainty and diagnostics.
 
-    probability, std_error (simulation), ci (95 %), ess (effective number of collisions in the IS stage),
-    pareto_k (k-hat of the weighted outcomes; > 0.7: heavy-tailed), reliable (False: do not trust the interval),
-    collisions_mc / collisions_is, the crude-MC estimate, bootstrap (P under B refits of the density, or None),
-    runs (every simulated run: stage, parameters, outcomes, log-densities, weight), importance_density (the density
-    the final stage drew from, before truncation to the valid set; None for a result built by hand).
+    probability: the estimate; std_error and ci (95 %): the simulation's uncertainty only (the density is taken as
+    given). estimator: "crude MC" (ci is the exact Clopper-Pearson interval) or "importance sampling" (ci is the
+    normal interval of the final stage). ess (effective number of collisions in the final stage), pareto_k (k-hat
+    of the weighted outcomes; > 0.7: heavy-tailed), reliable (False: the interval is not vouched for; warnings say
+    why), n_mc / n_is (crude-MC and importance-sampling runs, all stages), n_final (runs of the stage that gives
+    the estimate), n_simulations (every run), collisions_mc / collisions_is, crude (the first crude-MC stage's
+    estimate), rel_error (the precision aimed for, or None) and target_met, bootstrap (P under B refits of the
+    density: the data uncertainty, or None), runs (every simulated run: stage, parameters, outcomes,
+    log-densities, weight), importance_density (the density the final IS stage drew from; None for crude MC).
     """
 
     probability: float
@@ -130,8 +140,8 @@ class RiskEstimate:
     method: str
     n_mc: int
     n_critical: int
-    n_is: int  # runs in the IS stage that gives the estimate
-    n_simulations: int  # all runs, adaptation stages included
+    n_is: int
+    n_simulations: int
     tries_mc: int
     tries_is: int
     collisions_mc: int
@@ -146,6 +156,11 @@ class RiskEstimate:
     bootstrap: np.ndarray | None = None
     runs: pd.DataFrame = field(default_factory=pd.DataFrame, repr=False)
     importance_density: Density | None = field(default=None, repr=False)
+    estimator: str = "importance sampling"
+    n_final: int = 0
+    rel_error: float | None = None
+    target_met: bool | None = None
+    collisions_final: int = 0
 
     @property
     def ci_low(self) -> float:
@@ -156,11 +171,30 @@ class RiskEstimate:
         return self.ci[1]
 
     @property
+    def rel_half_width(self) -> float:
+        """Half the simulation interval's width over the estimate (inf for an estimate of 0)."""
+        return (self.ci[1] - self.ci[0]) / (2 * self.probability) if self.probability > 0 else math.inf
+
+    @property
     def bootstrap_std(self) -> float | None:
         """Spread of P over the density refits (data uncertainty), or None without bootstrap."""
         if self.bootstrap is None or len(self.bootstrap) < 2:
             return None
         return float(np.std(self.bootstrap, ddof=1))
+
+    @property
+    def total_std_error(self) -> float | None:
+        """Simulation and data uncertainty together, sqrt(std_error^2 + bootstrap_std^2); None without bootstrap."""
+        b = self.bootstrap_std
+        return None if b is None else math.hypot(self.std_error, b)
+
+    @property
+    def total_ci(self) -> tuple[float, float] | None:
+        """95 % interval holding the simulation and the data uncertainty (normal, clipped at 0); None without
+        bootstrap. It does not hold the choice of density estimator: a KDE and a flow fitted on the same data can
+        disagree by more than either's interval."""
+        t = self.total_std_error
+        return None if t is None else sampling.normal_interval(self.probability, t)
 
     def to_dict(self) -> dict:
         """JSON-ready summary (no runs)."""
@@ -169,15 +203,22 @@ class RiskEstimate:
             "std_error": self.std_error,
             "ci_low": self.ci[0],
             "ci_high": self.ci[1],
+            "estimator": self.estimator,
             "method": self.method,
+            "per": "scenario (one cut-in drawn from the exposure density)",
+            "rel_half_width": None if math.isinf(self.rel_half_width) else self.rel_half_width,
+            "rel_error_target": self.rel_error,
+            "target_met": self.target_met,
             "n_mc": self.n_mc,
             "n_critical": self.n_critical,
             "n_is": self.n_is,
+            "n_final": self.n_final,
             "n_simulations": self.n_simulations,
             "tries_mc": self.tries_mc,
             "tries_is": self.tries_is,
             "collisions_mc": self.collisions_mc,
             "collisions_is": self.collisions_is,
+            "collisions_final": self.collisions_final,
             "ess": self.ess,
             "pareto_k": None if math.isnan(self.pareto_k) else self.pareto_k,
             "reliable": self.reliable,
@@ -192,22 +233,45 @@ class RiskEstimate:
             d["bootstrap"] = {"n": int(b.size), "std": self.bootstrap_std, "values": b.tolist(),
                               "q025": float(np.quantile(b, 0.025)) if b.size else None,
                               "q975": float(np.quantile(b, 0.975)) if b.size else None}
+            tci = self.total_ci
+            d["total_std_error"] = self.total_std_error
+            d["total_ci_low"], d["total_ci_high"] = (None, None) if tci is None else tci
         return d
 
-    def summary(self) -> str:
-        """A few readable lines."""
+    def summary(self, per: str = "scenario") -> str:
+        """A few readable lines: the answer, what its interval is, and whether it is vouched for.
+
+        per: what one draw of the exposure density is, e.g. "cut-in" (P is a probability per such event)."""
         lo, hi = self.ci
+        if self.estimator == "crude MC":
+            how = (f"crude Monte Carlo: {self.collisions_final} collisions in {self.n_final} cut-ins drawn from the "
+                   f"density (after a first stage of {self.crude.n} runs that sized it); exact binomial "
+                   "(Clopper-Pearson) interval")
+        else:
+            how = (f"importance sampling: {self.collisions_is} collisions in the final {self.n_final} of "
+                   f"{self.n_is} IS runs, after {self.collisions_mc} in {self.n_mc} crude-MC runs; normal interval")
         lines = [
-            f"P(collision) = {self.probability:.4g}  (std. error {self.std_error:.2g}, 95 % interval "
-            f"[{lo:.3g}, {hi:.3g}]), method {self.method}",
-            f"  crude MC: {self.collisions_mc} collisions in {self.n_mc} runs ({self.tries_mc} draws); "
-            f"IS: {self.collisions_is} collisions in {self.n_is} runs ({self.tries_is} draws); "
-            f"{self.n_simulations} simulations in all",
-            f"  effective collisions {self.ess:.1f}, Pareto k-hat {self.pareto_k:.2f}, "
-            + ("interval reliable" if self.reliable else "interval NOT reliable"),
+            f"P(collision) per {per} = {self.probability:.4g}",
+            f"  simulation: std. error {self.std_error:.2g}, 95 % interval [{lo:.3g}, {hi:.3g}] "
+            f"(+-{100 * self.rel_half_width:.1f} %), {self.method} method",
+            f"  {how}; {self.n_simulations} simulations in all",
         ]
+        if self.estimator != "crude MC":
+            lines.append(f"  weights: effective number of collisions {self.ess:.1f} (Kish), Pareto k-hat "
+                         f"{self.pareto_k:.2f}")
         if self.bootstrap_std is not None:
-            lines.append(f"  data uncertainty: std {self.bootstrap_std:.2g} over {len(self.bootstrap)} density refits")
+            tlo, thi = self.total_ci
+            lines.append(f"  data (density) uncertainty: std. error {self.bootstrap_std:.2g} over "
+                         f"{len(self.bootstrap)} bootstrap refits of the density")
+            lines.append(f"  combined (simulation + data) 95 % interval [{tlo:.3g}, {thi:.3g}]")
+        if self.reliable:
+            lines.append("  the simulation interval is reliable: it covers the P of the given density in about 95 % "
+                         "of runs")
+        else:
+            lines.append("  the simulation interval is NOT vouched for (see the warnings)")
+        if self.rel_error is not None and self.target_met is False:
+            lines.append(f"  precision target +-{100 * self.rel_error:g} % not reached: the cap on simulations "
+                         "stopped the run first")
         lines += [f"  warning: {w}" for w in self.warnings]
         return "\n".join(lines)
 
@@ -250,13 +314,47 @@ def vector_env_rollout(X: np.ndarray, policy: Any) -> dict:
     return run_policy(X, policy)
 
 
-def _progress(total: int, desc: str, enabled: bool):
+def _progress(total: int, desc: str, enabled: bool, unit: str = "run"):
     if not enabled:
         return None
     from tqdm.auto import tqdm
 
-    return tqdm(total=total, desc=desc, unit="run", leave=False, dynamic_ncols=True,
+    return tqdm(total=total, desc=desc, unit=unit, leave=False, dynamic_ncols=True,
                 disable=None)  # None: only on a terminal
+
+
+def _check_rel_error(rel_error: Any) -> float | None:
+    if rel_error is None:
+        return None
+    if isinstance(rel_error, bool) or not isinstance(rel_error, (int, float, np.floating)) or not (
+        math.isfinite(rel_error) and 0 < rel_error < 1
+    ):
+        raise ValueError(f"rel_error must be a number between 0 and 1 (exclusive), got {rel_error!r}")
+    return float(rel_error)
+
+
+def crude_runs_needed(hits: int, n: int, rel_error: float, plan_level: float | None = 0.8) -> int:
+    """Crude-MC runs whose 95 % half-width is rel_error * P, planned from hits in n earlier runs.
+
+    plan_level: plan with the lower end of that two-sided exact interval (0.8: a one-sided 90 % lower bound of P),
+    so that the planned sample reaches the target in most runs; None: with the point estimate (plus 5 %).
+    A huge number when there is no hit (P unknown, possibly tiny).
+    """
+    if hits <= 0:
+        return 2**62
+    p = sampling.clopper_pearson(hits, n, plan_level)[0] if plan_level is not None else hits / n / 1.05
+    return int(math.ceil(sampling.Z95**2 * (1 - p) / (rel_error**2 * p)))
+
+
+def _more_runs_needed(est: Estimate, n: int, rel_error: float | None, left: int) -> int:
+    """Further final-stage runs for the half-width to reach rel_error * P (0: done, or no plan, or no runs left)."""
+    if rel_error is None or est.n_hits == 0 or left <= 0:
+        return 0
+    half = (est.ci[1] - est.ci[0]) / 2
+    if half <= rel_error * est.probability:
+        return 0
+    need = int(math.ceil(n * ((half / (rel_error * est.probability)) ** 2 * 1.1 - 1)))
+    return max(min(need, left), 1)
 
 
 # ---------------------------------------------------------------------------------------------------------------
@@ -278,7 +376,10 @@ class Assessor:
     through the cut-in vector env instead (reset(n), act(obs)). valid: X -> (n,) bool, the parameter set both
     densities are truncated to (default: envs.params.is_valid for the cut-in, all valid for a user simulator).
     importance_density: (X, bandwidth_factor=1.0) -> density fitted on the critical runs (default: the KDE).
-    batch_size: runs per simulator call. progress: a progress bar on stderr for the simulation stages.
+    batch_size: runs per simulator call. progress: progress bars on stderr (simulation, density evaluation,
+    bootstrap; only on a terminal). crude_limit: the most crude Monte Carlo runs method="auto" may spend on the
+    answer (default: 5e6 for the built-in fused FSM rollout, about a million runs a second; 0 for a user's
+    simulator or policy, which is taken to be expensive: give a number for a fast one).
 
     >>> import numpy as np, pandas as pd
     >>> class Normal:
@@ -300,11 +401,17 @@ class Assessor:
         param_names: Sequence[str] | None = None,
         batch_size: int = 50_000,
         progress: bool = False,
+        crude_limit: int | None = None,
     ):
         if simulator is not None and policy is not None:
             raise ValueError("give a simulator or a policy, not both")
         _check_count("batch_size", batch_size)
         cut_in = simulator is None
+        if crude_limit is None:
+            crude_limit = FAST_CRUDE_LIMIT if cut_in and policy is None else 0
+        if isinstance(crude_limit, bool) or not isinstance(crude_limit, (int, np.integer)) or crude_limit < 0:
+            raise ValueError(f"crude_limit must be a whole number >= 0, got {crude_limit!r}")
+        self.crude_limit = int(crude_limit)
         if policy is not None:
             self._simulator = lambda X: vector_env_rollout(X, policy)
         else:
@@ -353,28 +460,44 @@ class Assessor:
     def estimate(
         self,
         density: Density,
-        method: str = "adaptive",
+        method: str = "auto",
         n_mc: int = 10_000,
         n_critical: int = 200,
         n_is: int = 10_000,
         seed: int | np.random.Generator | None = 0,
         *,
         options: Adaptive | None = None,
+        rel_error: float | None = None,
+        max_simulations: int | None = None,
         n_bootstrap: int = 0,
         data: np.ndarray | None = None,
         refit: Callable[[np.ndarray], Density] | None = None,
     ) -> RiskEstimate:
         """P(collision) for x ~ density truncated to the valid set.
 
-        method: "adaptive" (default) or "paper" (see the module docstring). n_mc, n_critical, n_is: the budget
-        (`ImportanceSampling`). seed: int or Generator; the same seed gives the same estimate.
-        n_bootstrap, data, refit: data uncertainty: refit(resample of data) B times and re-weight the same IS runs
-        with each refitted density (data: the (m, d) sample the density was fitted on).
+        method: "auto" (default): a crude-MC stage of n_mc runs; then, where the crude runs that the precision
+        target needs fit in the Assessor's crude_limit, a fresh crude MC of that size (exact binomial interval);
+        otherwise the adaptive importance sampling. "adaptive" and "paper": see the module docstring.
+        n_mc, n_critical, n_is: the budget (`ImportanceSampling`). seed: int or Generator; the same seed gives the
+        same estimate. rel_error: keep simulating (the final stage, from the same density) until the 95 %
+        half-width is at most rel_error * P (default for "auto": 0.05; None for the others: the fixed budget);
+        max_simulations: cap on all runs (default 1e7); target_met says whether the target was reached.
+        n_bootstrap, data, refit: data uncertainty: refit(resample of data) B times and re-weight the same final
+        runs with each refitted density (data: the (m, d) sample the density was fitted on).
         """
         if method not in METHODS:
             raise ValueError(f"unknown method {method!r}; choose one of {', '.join(METHODS)}")
         budget = ImportanceSampling(n_mc, n_critical, n_is)
         options = options or Adaptive()
+        target = _check_rel_error(rel_error)
+        if method == "auto" and target is None:
+            target = AUTO_REL_ERROR
+        cap = DEFAULT_MAX_SIMULATIONS if max_simulations is None else max_simulations
+        _check_count("max_simulations", cap)
+        if cap < budget.n_mc:
+            raise ValueError(f"max_simulations ({cap}) is below the crude Monte Carlo stage (n_mc = {budget.n_mc})")
+        if method != "auto" and cap < budget.n_mc + budget.n_is:
+            raise ValueError(f"max_simulations ({cap}) is below the budget n_mc + n_is = {budget.n_mc + budget.n_is}")
         if n_bootstrap < 0 or (n_bootstrap > 0 and (data is None or refit is None)):
             raise ValueError("n_bootstrap > 0 needs the data and a refit function")
         seed_value = seed if isinstance(seed, (int, np.integer)) else None
@@ -383,13 +506,17 @@ class Assessor:
         # 1. crude Monte Carlo from p truncated to the valid set
         X_mc, tries_mc, out_mc = self._draw_and_simulate(density, budget.n_mc, rng, "crude MC")
         crude = sampling.mc_estimate(out_mc["collision"].to_numpy())
-        log_p_mc = np.asarray(density.log_prob(X_mc), dtype=float)
+        stages: list[dict] = [{"stage": "mc", "runs": budget.n_mc, "tries": tries_mc, "collisions": crude.n_hits}]
+        if method == "auto":
+            n_plan = crude_runs_needed(crude.n_hits, crude.n, target)
+            if n_plan <= min(self.crude_limit, cap - budget.n_mc):
+                return self._crude_answer(density, budget, n_plan, target, cap, rng, X_mc, tries_mc, out_mc, crude,
+                                          stages, seed_value, n_bootstrap, data, refit)
+
+        log_p_mc = self._log_prob(density, X_mc, "density at the crude-MC runs")
         log_zp = math.log(budget.n_mc / tries_mc)
         rel_var_zp = (1 - budget.n_mc / tries_mc) / budget.n_mc
-
         runs = [_runs_frame("mc", X_mc, out_mc, log_p_mc, log_p_mc, np.zeros(budget.n_mc))]
-        stages: list[dict] = [{"stage": "mc", "runs": budget.n_mc, "tries": tries_mc,
-                               "collisions": crude.n_hits}]
 
         if method == "paper":
             order = sampling.criticality_order(out_mc["collision"], out_mc["min_ttc"], out_mc["impact_speed"])
@@ -400,18 +527,32 @@ class Assessor:
             stages[-1]["critical_collisions"] = int(out_mc["collision"].to_numpy()[order[: budget.n_critical]].sum())
         else:
             q, n_final = self._adapt(density, budget, options, rng, X_mc, out_mc, log_p_mc, log_zp, runs, stages)
+        shaping = stages[-1]["critical_collisions"]
 
-        # final importance-sampling stage
-        X_is, tries_is, out_is = self._draw_and_simulate(q, n_final, rng, "importance sampling")
-        log_p = np.asarray(density.log_prob(X_is), dtype=float)
-        log_q = np.asarray(q.log_prob(X_is), dtype=float)
-        log_zq = math.log(n_final / tries_is)
-        rel_var_c = rel_var_zp + (1 - n_final / tries_is) / n_final
-        collided = out_is["collision"].to_numpy()
-        est = sampling.is_estimate(collided, log_p, log_q, log_zq - log_zp, rel_var_c)
+        # final importance-sampling stage; more draws from the same q until the precision target holds
+        parts, tries_is, n_used = [], 0, len(pd.concat(runs)) if runs else 0
+        n_next = n_final
+        for _ in range(12):
+            X, tries, out = self._draw_and_simulate(q, n_next, rng, "importance sampling")
+            parts.append((X, out, self._log_prob(density, X, "exposure density"), self._log_prob(q, X, "importance density")))
+            tries_is += tries
+            n_used += n_next
+            X_is = np.concatenate([a[0] for a in parts])
+            out_is = pd.concat([a[1] for a in parts], ignore_index=True)
+            log_p = np.concatenate([a[2] for a in parts])
+            log_q = np.concatenate([a[3] for a in parts])
+            n_is_final = len(X_is)
+            log_zq = math.log(n_is_final / tries_is)
+            rel_var_c = rel_var_zp + (1 - n_is_final / tries_is) / n_is_final
+            collided = out_is["collision"].to_numpy()
+            est = sampling.is_estimate(collided, log_p, log_q, log_zq - log_zp, rel_var_c)
+            n_next = _more_runs_needed(est, n_is_final, target, cap - n_used)
+            if n_next == 0:
+                break
         log_w = sampling.log_weights(log_p, log_q, log_zq - log_zp)
-        runs.append(_runs_frame("is", X_is, out_is, log_p, log_q, log_w))
-        stages.append({"stage": "is", "runs": n_final, "tries": tries_is, "collisions": est.n_hits})
+        final_frame = _runs_frame("is", X_is, out_is, log_p, log_q, log_w)
+        runs.append(final_frame)
+        stages.append({"stage": "is", "runs": n_is_final, "tries": tries_is, "collisions": est.n_hits})
 
         v = np.where(collided, np.exp(log_w), 0.0)
         khat = sampling.pareto_khat(v)
@@ -428,7 +569,6 @@ class Assessor:
         elif not (khat <= KHAT_LIMIT):  # NaN (too few collisions to fit) counts as a failure
             messages.append(f"heavy-tailed importance weights (Pareto k-hat {khat:.2f} > {KHAT_LIMIT}): "
                             "the interval cannot be trusted")
-        shaping = stages[-2]["critical_collisions"]
         if est.n_hits and shaping < MIN_SHAPING_COLLISIONS:
             messages.append(f"the importance density was shaped by near misses ({shaping} collisions among the "
                             f"{budget.n_critical} critical runs): it may miss part of the failure set, and the "
@@ -437,23 +577,96 @@ class Assessor:
             messages.append(f"only {est.n_hits} collisions in the importance-sampling stage: the standard error "
                             "is itself uncertain")
         reliable = not messages
+        target_met = None if target is None else bool(est.n_hits and (ci[1] - ci[0]) / 2 <= target * probability)
 
         boot = None
         if n_bootstrap:
-            boot = self._bootstrap(density, data, refit, n_bootstrap, rng, X_is, collided, log_q, log_zq, n_final)
+            boot = self._bootstrap(data, refit, n_bootstrap, rng, X_is[collided], log_q[collided], log_zq,
+                                   n_is_final)
 
         for m in messages:
             warnings.warn(m, RiskWarning, stacklevel=2)
         runs_df = pd.concat(runs, ignore_index=True)
         runs_df["critical"] = runs_df["critical"].fillna(False).astype(bool)
+        runs_df["final"] = runs_df["stage"] == "is"
+        n_is_all = int((runs_df["stage"] != "mc").sum())
         return RiskEstimate(
             probability=float(probability), std_error=float(se), ci=(float(ci[0]), float(ci[1])), method=method,
-            n_mc=budget.n_mc, n_critical=budget.n_critical, n_is=n_final, n_simulations=len(runs_df),
+            n_mc=budget.n_mc, n_critical=budget.n_critical, n_is=n_is_all, n_simulations=len(runs_df),
             tries_mc=tries_mc, tries_is=tries_is, collisions_mc=crude.n_hits, collisions_is=est.n_hits,
             ess=est.ess, pareto_k=khat, reliable=reliable, crude=crude, seed=seed_value,
             warnings=tuple(messages), stages=tuple(stages), bootstrap=boot, runs=self._name_columns(runs_df),
-            importance_density=q,
+            importance_density=q, estimator="importance sampling", n_final=n_is_final, rel_error=target,
+            target_met=target_met, collisions_final=est.n_hits,
         )
+
+    def _crude_answer(self, density, budget, n_plan, target, cap, rng, X_mc, tries_mc, out_mc, crude, stages,
+                      seed_value, n_bootstrap, data, refit) -> RiskEstimate:
+        """method="auto" where crude MC affords the target: a fresh crude MC of n_plan runs (its size fixed by the
+        first stage, so the binomial interval is exact), extended only if it still misses the target."""
+        parts, tries, n_used, n_next = [], 0, budget.n_mc, n_plan
+        for _ in range(12):
+            X, t, out = self._draw_and_simulate(density, n_next, rng, "crude MC (answer)")
+            parts.append((X, out))
+            tries += t
+            n_used += n_next
+            k = int(sum(int(o["collision"].sum()) for _, o in parts))
+            n = sum(len(x) for x, _ in parts)
+            n_next = min(crude_runs_needed(k, n, target, plan_level=None) - n, cap - n_used) if k else min(n, cap - n_used)
+            lo, hi = sampling.clopper_pearson(k, n) if k else (0.0, sampling.zero_hits_upper(n))
+            if (k and (hi - lo) / 2 <= target * k / n) or n_next <= 0:
+                break
+            n_next = max(n_next, 1000)
+        X = np.concatenate([x for x, _ in parts])
+        out = pd.concat([o for _, o in parts], ignore_index=True)
+        collided = out["collision"].to_numpy()
+        p = k / n
+        se = math.sqrt(p * (1 - p) / n)
+        messages = []
+        if k == 0:
+            messages.append(f"no collision in {n} crude Monte Carlo runs: estimate 0, exact 95 % upper bound {hi:.3g}")
+        target_met = bool(k and (hi - lo) / 2 <= target * p)
+        stages.append({"stage": "mc", "runs": n, "tries": tries, "collisions": k, "final": True})
+        boot = None
+        if n_bootstrap:
+            Xc = X[collided]
+            boot = self._bootstrap(data, refit, n_bootstrap, rng, Xc, self._log_prob(density, Xc, "exposure density"),
+                                   math.log(n / tries), n)
+        for m in messages:
+            warnings.warn(m, RiskWarning, stacklevel=3)
+        nan = np.full(len(X), np.nan)
+        pilot = _runs_frame("mc", X_mc, out_mc, np.full(len(X_mc), np.nan), np.full(len(X_mc), np.nan),
+                            np.zeros(len(X_mc)))
+        final = _runs_frame("mc", X, out, nan, nan, np.zeros(len(X)))
+        pilot["final"], final["final"] = False, True
+        runs_df = pd.concat([pilot, final], ignore_index=True)
+        runs_df["critical"] = False
+        return RiskEstimate(
+            probability=float(p), std_error=float(se), ci=(float(lo), float(hi)), method="auto",
+            n_mc=budget.n_mc + n, n_critical=budget.n_critical, n_is=0, n_simulations=len(runs_df),
+            tries_mc=tries_mc + tries, tries_is=0, collisions_mc=crude.n_hits + k, collisions_is=0,
+            ess=float(k), pareto_k=float("nan"), reliable=True, crude=crude, seed=seed_value,
+            warnings=tuple(messages), stages=tuple(stages), bootstrap=boot, runs=self._name_columns(runs_df),
+            importance_density=None, estimator="crude MC", n_final=n, rel_error=target, target_met=target_met,
+            collisions_final=k,
+        )
+
+    def _log_prob(self, density: Density, X: np.ndarray, desc: str, chunk: int = 20_000) -> np.ndarray:
+        """density.log_prob(X) in chunks, with a progress bar when that takes more than a chunk."""
+        n = X.shape[0]
+        if n <= chunk:
+            return np.asarray(density.log_prob(X), dtype=float)
+        bar = _progress(n, desc, self.progress, unit="point")
+        out = np.empty(n)
+        try:
+            for a in range(0, n, chunk):
+                out[a : a + chunk] = np.asarray(density.log_prob(X[a : a + chunk]), dtype=float)
+                if bar is not None:
+                    bar.update(min(chunk, n - a))
+        finally:
+            if bar is not None:
+                bar.close()
+        return out
 
     def _adapt(self, density, budget, options, rng, X_mc, out_mc, log_p_mc, log_zp, runs, stages):
         """Cross-entropy-style stages; returns the final importance density and the runs left for it."""
@@ -521,20 +734,28 @@ class Assessor:
             shares.append(options.p_share)
         return Mixture(components, shares) if len(components) > 1 else components[0]
 
-    def _bootstrap(self, density, data, refit, B, rng, X_is, collided, log_q, log_zq, n_final) -> np.ndarray:
+    def _bootstrap(self, data, refit, B, rng, X_hit, log_q_hit, log_zq, n_final) -> np.ndarray:
+        """P under B refits of the density on bootstrap resamples of the data, re-weighting the same final runs.
+
+        X_hit, log_q_hit: the final stage's collisions and the log-density of what they were drawn from (the
+        exposure density itself for crude MC); log_zq: its valid share; n_final: the stage's runs. Only the
+        collisions carry weight, so only they are re-evaluated.
+        """
         data = np.asarray(data, dtype=float)
         m = data.shape[0]
         values = np.empty(B)
-        bar = _progress(B, "bootstrap refits", self.progress)
+        bar = _progress(B, "bootstrap refits", self.progress, unit="refit")
         try:
             for b in range(B):
                 p_b = refit(data[rng.integers(0, m, size=m)])
                 # the refitted density's own acceptance rate on the valid set (draws only, no simulation)
                 n_z = 10_000
                 _, tries = sampling.sample_valid(p_b, n_z, rng, self.valid)
-                log_pb = np.asarray(p_b.log_prob(X_is[collided]), dtype=float)
-                lw = log_pb - log_q[collided] + log_zq - math.log(n_z / tries)
-                values[b] = float(np.exp(special.logsumexp(lw)) / n_final) if lw.size else 0.0
+                if len(X_hit):
+                    lw = np.asarray(p_b.log_prob(X_hit), dtype=float) - log_q_hit + log_zq - math.log(n_z / tries)
+                    values[b] = float(np.exp(special.logsumexp(lw)) / n_final)
+                else:
+                    values[b] = 0.0
                 if bar is not None:
                     bar.update(1)
         finally:

@@ -3,12 +3,15 @@
 --exposure world (default): the synthetic world behind the bundled data, whose density is known exactly and whose
 true collision probability per cut-in was measured once with 10^7 crude Monte Carlo runs (P = 1.9e-3, relative
 standard error 0.7 %). --exposure kde: the KDE fitted on the bundled data (what `scenario-risk assess` estimates
-under by default), its probability from a crude MC of --reference-runs runs made here. Every seed's 95 % interval
-either covers that probability or not; the reference's own small uncertainty is added to each interval.
+under by default); t-mixture, log-t2: heavy-tailed exposures with exact densities
+(scenario_risk.data.heavy_tailed); for these three the reference probability comes from a crude MC of
+--reference-runs runs made here. Every seed's 95 % interval either covers that probability or not; the
+reference's own small uncertainty is added to each interval.
 
-    python scripts/validate_cutin.py --seeds 100            # both methods, the default budget (a few minutes)
-    python scripts/validate_cutin.py --seeds 20 --method paper
-    python scripts/validate_cutin.py --exposure kde --seeds 200 --method adaptive    # about 4 minutes
+    python scripts/validate_cutin.py --seeds 200                       # the default method (auto), the world
+    python scripts/validate_cutin.py --exposure world kde t-mixture log-t2 --seeds 200
+    python scripts/validate_cutin.py --seeds 200 --method adaptive paper
+    python scripts/validate_cutin.py --seeds 200 --rel-error 0.02
     python scripts/validate_cutin.py --seeds 40 --true-error 3000000
         # also each run's true relative standard error: the variance of its weights over the collisions of a
         # 3e6-run crude MC from the world (E_q[(R p/q)^2] = E_p[R p/q])
@@ -44,48 +47,81 @@ def crude_collisions(density, n: int, seed: int = 99, chunk: int = 1_000_000) ->
 
 
 def run_one(density, method: str, seed: int, reference=None, n_is: int = 10_000, options: Adaptive | None = None,
-            truth: tuple[float, float] | None = None) -> dict:
+            truth: tuple[float, float] | None = None, rel_error: float | None = None) -> dict:
     """One estimate under density, scored against truth = (P, its standard error) (default: the density's own
-    true_probability and true_std_error, as the synthetic world has them)."""
+    true_probability and true_std_error, as the synthetic world has them). The interval covers when it holds the
+    truth widened by the truth's own error: [lo - 1.96 se_truth, hi + 1.96 se_truth] (a few tenths of a per cent
+    of P)."""
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", RiskWarning)
-        est = Assessor().estimate(density, method=method, seed=seed, n_is=n_is, options=options)
+        est = Assessor().estimate(density, method=method, seed=seed, n_is=n_is, options=options,
+                                  rel_error=rel_error)
     truth, se_truth = truth or (density.true_probability, density.true_std_error)
-    half = 1.96 * math.hypot(est.std_error, se_truth)
+    lo, hi = est.ci
     row = {"method": method, "seed": seed, "estimate": est.probability, "std_error": est.std_error,
-           "covered": abs(est.probability - truth) <= half, "reliable": est.reliable, "pareto_k": est.pareto_k}
-    if reference is not None:
+           "covered": lo - 1.96 * se_truth <= truth <= hi + 1.96 * se_truth, "reliable": est.reliable,
+           "pareto_k": est.pareto_k, "rel_half_width": est.rel_half_width, "n_simulations": est.n_simulations,
+           "estimator": est.estimator}
+    if reference is not None and est.importance_density is not None:
         # weights p_V / q_V of draws from p_V that collide; their mean is E_q[v^2] / P (truncation: c = Z_q / Z_p)
         Xc, log_zp = reference
-        log_c = math.log(est.n_is / est.tries_is) - log_zp
+        log_c = math.log(est.n_final / est.tries_is) - log_zp
         w = np.exp(density.log_prob(Xc) - est.importance_density.log_prob(Xc) + log_c)
-        row["true_rel_se"] = math.sqrt(max(w.mean() / truth - 1.0, 0.0) / est.n_is)
+        row["true_rel_se"] = math.sqrt(max(w.mean() / truth - 1.0, 0.0) / est.n_final)
     return row
 
 
 def summarise(runs: pd.DataFrame, truth: float) -> pd.DataFrame:
+    """One row per method: coverage, the mean against the truth, the spread of the estimates against the median
+    reported standard error (should be <= 1.25), the median relative half-width and simulations, the flags."""
     rows = []
     for method, g in runs.groupby("method", sort=False):
-        sem = g["estimate"].std(ddof=1) / math.sqrt(len(g))
-        rows.append({"method": method, "seeds": len(g), "coverage %": round(100 * g["covered"].mean()),
+        sd = g["estimate"].std(ddof=1)
+        rel = g["reliable"].astype(bool)
+        rows.append({"method": method, "seeds": len(g), "coverage %": round(100 * g["covered"].mean(), 1),
                      "mean / truth": round(g["estimate"].mean() / truth, 3),
-                     "z of mean": round((g["estimate"].mean() - truth) / sem, 2),
-                     "sd of estimates / truth": round(g["estimate"].std(ddof=1) / truth, 3),
-                     "median rel. SE": round((g["std_error"] / truth).median(), 3),
-                     "flagged %": round(100 * (1 - g["reliable"].mean()))})
+                     "z of mean": round((g["estimate"].mean() - truth) / (sd / math.sqrt(len(g))), 2),
+                     "sd / median SE": round(sd / g["std_error"].median(), 2),
+                     "median half-width %": round(100 * g["rel_half_width"].median(), 1),
+                     "median simulations": int(g["n_simulations"].median()),
+                     "flagged %": round(100 * (1 - rel.mean()), 1),
+                     "coverage if reliable %": round(100 * g.loc[rel, "covered"].mean(), 1) if rel.any() else None,
+                     "crude-MC answers %": round(100 * (g["estimator"] == "crude MC").mean())})
         if "true_rel_se" in g:
             rows[-1]["median true rel. SE"] = g["true_rel_se"].median()
     return pd.DataFrame(rows)
 
 
+def exposure(name: str, reference_runs: int):
+    """The density and its (P, standard error): stored for the world, a crude MC of reference_runs runs otherwise."""
+    if name == "world":
+        density = SyntheticWorld()
+        return density, (density.true_probability, density.true_std_error)
+    if name == "kde":
+        from scenario_risk.data import bundled, parameters
+        from scenario_risk.density import KDE
+
+        density = KDE().fit(parameters(bundled()))
+    else:
+        from scenario_risk.data.heavy_tailed import LogStudentMixture
+
+        density = LogStudentMixture.preset(name)
+    Xc, _ = crude_collisions(density, reference_runs, seed=123)
+    p = len(Xc) / reference_runs
+    return density, (p, math.sqrt(p * (1 - p) / reference_runs))
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--seeds", type=int, default=100)
-    ap.add_argument("--method", nargs="+", default=["adaptive", "paper"], choices=["adaptive", "paper"])
-    ap.add_argument("--exposure", default="world", choices=["world", "kde"],
-                    help="world: the synthetic world's true density; kde: the KDE of the bundled data")
-    ap.add_argument("--reference-runs", type=int, default=10_000_000,
-                    help="--exposure kde: crude MC runs for its reference probability (default 10^7)")
+    ap.add_argument("--method", nargs="+", default=["auto"], choices=["auto", "adaptive", "paper"])
+    ap.add_argument("--exposure", nargs="+", default=["world"], choices=["world", "kde", "t-mixture", "log-t2"],
+                    help="world: the synthetic world's true density; kde: the KDE of the bundled data; t-mixture, "
+                         "log-t2: heavy-tailed exposures (scenario_risk.data.heavy_tailed)")
+    ap.add_argument("--reference-runs", type=int, default=30_000_000,
+                    help="crude MC runs for the reference probability of kde, t-mixture, log-t2 (default 3e7)")
+    ap.add_argument("--rel-error", type=float, default=None,
+                    help="precision target of every estimate (default: the method's own, 0.05 for auto)")
     ap.add_argument("--wide-kernel", default="gaussian", choices=["gaussian", "student"],
                     help="kernels of the adaptive method's wide component (Adaptive.wide_kernel)")
     ap.add_argument("--n-is", type=int, default=10_000, help="importance-sampling runs per estimate")
@@ -94,26 +130,19 @@ def main(argv: list[str] | None = None) -> int:
     args = ap.parse_args(argv)
     if args.seeds < 2:
         ap.error("--seeds: expected at least 2")
-    if args.exposure == "world":
-        density = SyntheticWorld()
-        truth = (density.true_probability, density.true_std_error)
-    else:
-        from scenario_risk.data import bundled, parameters
-        from scenario_risk.density import KDE
-
-        density = KDE().fit(parameters(bundled()))
-        Xc, _ = crude_collisions(density, args.reference_runs, seed=123)
-        p = len(Xc) / args.reference_runs
-        truth = (p, math.sqrt(p * (1 - p) / args.reference_runs))
-    reference = crude_collisions(density, args.true_error) if args.true_error > 0 else None
-    t0 = time.perf_counter()
-    rows = []
-    for method in args.method:
-        rows += [run_one(density, method, seed, reference, args.n_is, Adaptive(wide_kernel=args.wide_kernel), truth)
-                 for seed in range(args.seeds)]
-        print(f"{method} done ({time.perf_counter() - t0:.0f} s)", file=sys.stderr)
-    print(f"{args.exposure}: reference P = {truth[0]:.4e} +- {truth[1]:.1e}")
-    print(summarise(pd.DataFrame(rows), truth[0]).to_string(index=False, float_format=lambda v: f"{v:.3g}"))
+    print(f"python scripts/validate_cutin.py {' '.join(argv if argv is not None else sys.argv[1:])}")
+    for name in args.exposure:
+        t0 = time.perf_counter()
+        density, truth = exposure(name, args.reference_runs)
+        reference = crude_collisions(density, args.true_error) if args.true_error > 0 else None
+        rows = []
+        for method in args.method:
+            rows += [run_one(density, method, seed, reference, args.n_is, Adaptive(wide_kernel=args.wide_kernel),
+                             truth, args.rel_error) for seed in range(args.seeds)]
+        print(f"\n{name}: reference P = {truth[0]:.4e} +- {truth[1]:.1e} ({time.perf_counter() - t0:.0f} s)",
+              flush=True)
+        print(summarise(pd.DataFrame(rows), truth[0]).to_string(index=False, float_format=lambda v: f"{v:.3g}"),
+              flush=True)
     return 0
 
 

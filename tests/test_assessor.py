@@ -76,10 +76,15 @@ def test_estimate_near_1e3_agrees_with_truth(method, shape):
 @pytest.mark.parametrize("shape", ["linear", "corner"])
 def test_adaptive_reaches_1e6(shape):
     problem = Problem(shape, 1e-6)
-    e = quiet_estimate(Assessor(simulator=problem), DENSITY, seed=11)
+    e = quiet_estimate(Assessor(simulator=problem), DENSITY, method="adaptive", seed=11)
     assert abs(e.probability - 1e-6) < 4 * e.std_error and e.std_error < 0.2e-6
     assert e.collisions_mc == 0 and e.collisions_is > 1000
-    assert e.n_simulations == 20_000  # the same budget as the paper's procedure
+    assert e.n_simulations == 20_000 == e.n_mc + e.n_is  # the same budget as the paper's procedure
+    # the default (auto) on a user simulator (taken as expensive: no crude answer) keeps simulating the final
+    # stage until the 95 % half-width is at most 5 % of P
+    a = quiet_estimate(Assessor(simulator=problem), DENSITY, seed=11)
+    assert a.estimator == "importance sampling" and a.target_met and a.rel_half_width <= 0.05
+    assert abs(a.probability - 1e-6) < 4 * a.std_error and a.n_simulations > 20_000
 
 
 @pytest.mark.parametrize("method", ["paper", "adaptive"])
@@ -149,7 +154,8 @@ def test_same_seed_same_estimate_other_seed_other():
 
 def test_result_fields_and_runs():
     problem = Problem("linear", 1e-4)
-    e = quiet_estimate(Assessor(simulator=problem), DENSITY, n_mc=2000, n_critical=100, n_is=3000, seed=0)
+    e = quiet_estimate(Assessor(simulator=problem), DENSITY, method="adaptive", n_mc=2000, n_critical=100,
+                       n_is=3000, seed=0)
     assert isinstance(e, RiskEstimate)
     assert e.ci == (e.ci_low, e.ci_high) and e.ci_low <= e.probability <= e.ci_high
     runs = e.runs
@@ -235,7 +241,7 @@ def test_cut_in_default_valid_set_rejects_invalid_draws():
         def sample(self, n, rng):
             return np.random.default_rng(rng).normal([25, 22, 0.0, 20], [3, 3, 1, 5], size=(n, 4))
 
-    e = quiet_estimate(Assessor(), Wide(), n_mc=1000, n_critical=50, n_is=1000, seed=0)
+    e = quiet_estimate(Assessor(), Wide(), method="adaptive", n_mc=1000, n_critical=50, n_is=1000, seed=0)
     assert e.tries_mc == pytest.approx(2000, rel=0.1)
     assert list(e.runs.columns[1:5]) == ["ego_speed", "cutin_speed", "lateral_speed", "distance"]
     assert (e.runs["lateral_speed"] > 0).all()
@@ -254,3 +260,78 @@ def test_adaptive_coverage_over_100_seeds(shape, p):
     sem = runs["estimate"].std(ddof=1) / 10
     assert 0.90 <= coverage <= 0.99, coverage
     assert abs(runs["estimate"].mean() - p) < 3 * sem
+
+
+# --- method="auto": crude MC where affordable, a precision target, the bootstrap ----------------------------
+
+
+def test_auto_answers_with_a_fresh_exact_crude_mc_when_affordable():
+    from scenario_risk.sampling import clopper_pearson
+
+    problem = Problem("linear", 1e-2)
+    e = quiet_estimate(Assessor(simulator=problem, crude_limit=10**6), DENSITY, seed=3)
+    assert e.estimator == "crude MC" and e.target_met and e.rel_half_width <= 0.05
+    final = e.runs[e.runs["final"]]
+    k = int(final["collision"].sum())
+    assert len(final) == e.n_final == e.n_mc - 10_000 and k == e.collisions_final
+    assert e.ci == clopper_pearson(k, e.n_final)  # exactly the exact binomial interval of the fresh runs
+    assert e.probability == k / e.n_final and abs(e.probability - 1e-2) < 4 * e.std_error
+    # a user's simulator is taken to be expensive: no crude answer unless crude_limit says so
+    assert quiet_estimate(Assessor(simulator=problem), DENSITY, seed=3).estimator == "importance sampling"
+
+
+def test_auto_crude_interval_covers_at_its_level():
+    # 80 seeds at a loose target (cheap): the exact interval covers the known P in about 95 % of them; fewer than
+    # 85 % would happen with probability < 1e-3 for a true 95 % interval
+    problem = Problem("linear", 2e-2)
+    covered = [e.ci[0] <= 2e-2 <= e.ci[1] for e in (
+        quiet_estimate(Assessor(simulator=problem, crude_limit=10**5), DENSITY, seed=s, n_mc=1000, n_critical=20,
+                       rel_error=0.25) for s in range(80))]
+    assert np.mean(covered) >= 0.85
+
+
+def test_precision_target_is_met_or_the_cap_says_so():
+    problem = Problem("corner", 1e-4)
+    e = quiet_estimate(Assessor(simulator=problem), DENSITY, method="adaptive", seed=0, rel_error=0.02)
+    assert e.target_met and e.rel_half_width <= 0.02 and e.n_simulations > 20_000
+    capped = quiet_estimate(Assessor(simulator=problem), DENSITY, method="adaptive", seed=0, rel_error=0.001,
+                            max_simulations=30_000)
+    assert capped.target_met is False and capped.n_simulations <= 30_000
+    assert "not reached" in capped.summary()
+
+
+@pytest.mark.parametrize(
+    "kw, needle",
+    [({"rel_error": 0}, "rel_error"), ({"rel_error": 1.0}, "rel_error"), ({"rel_error": -0.2}, "rel_error"),
+     ({"rel_error": float("nan")}, "rel_error"), ({"rel_error": "5%"}, "rel_error"),
+     ({"max_simulations": 500}, "below the crude Monte Carlo stage"),
+     ({"method": "adaptive", "max_simulations": 15_000}, "below the budget"),
+     ({"max_simulations": 0}, "max_simulations")],
+)
+def test_bad_precision_arguments(kw, needle):
+    with pytest.raises(ValueError, match=needle):
+        Assessor(simulator=Problem("linear", 1e-3)).estimate(DENSITY, **kw)
+    with pytest.raises(ValueError, match="crude_limit"):
+        Assessor(crude_limit=-1)
+
+
+@pytest.mark.parametrize("method, crude_limit", [("auto", 10**6), ("adaptive", 0)])
+def test_bootstrap_with_the_same_density_reproduces_the_estimate(method, crude_limit):
+    # oracle: a refit that returns the fitted density itself re-weights the final runs by p / p = 1 (all draws
+    # valid: both acceptance rates are 1), so every bootstrap value is the estimate itself
+    problem = Problem("linear", 1e-2)
+    e = quiet_estimate(Assessor(simulator=problem, crude_limit=crude_limit), DENSITY, method=method, seed=1,
+                       n_bootstrap=3, data=np.zeros((10, 4)), refit=lambda X: DENSITY)
+    np.testing.assert_allclose(e.bootstrap, e.probability, rtol=1e-12)
+    assert e.bootstrap_std == pytest.approx(0.0, abs=1e-12 * e.probability)
+    assert e.total_ci == pytest.approx(e.ci) if method == "adaptive" else e.total_ci[0] <= e.ci[0]
+
+
+def test_crude_runs_needed_reaches_the_target_at_the_planning_bound():
+    from scenario_risk.assessor import crude_runs_needed
+    from scenario_risk.sampling import Z95, clopper_pearson
+
+    n = crude_runs_needed(40, 10_000, 0.05)
+    p_lo = clopper_pearson(40, 10_000, 0.8)[0]
+    assert Z95 * math.sqrt(p_lo * (1 - p_lo) / n) == pytest.approx(0.05 * p_lo, rel=1e-3)
+    assert crude_runs_needed(0, 10_000, 0.05) > 10**18

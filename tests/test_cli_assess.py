@@ -35,7 +35,8 @@ def run_cli(argv, capsys):
 
 def test_json_and_files(table, tmp_path, capsys):
     out_dir = tmp_path / "result"
-    rc, out, err = run_cli(["--data", str(table), *SMALL, "--json", "--out", str(out_dir)], capsys)
+    rc, out, err = run_cli(["--data", str(table), *SMALL, "--method", "adaptive", "--json", "--out", str(out_dir)],
+                           capsys)
     assert rc == 0, err
     summary = json.loads(out)
     for key in ("probability", "std_error", "ci_low", "ci_high", "n_mc", "n_is", "pareto_k", "collisions_is"):
@@ -49,7 +50,8 @@ def test_json_and_files(table, tmp_path, capsys):
     assert json.loads((out_dir / "summary.json").read_text())["probability"] == summary["probability"]
     assert [p.name for p in tmp_path.iterdir()] == ["result"]  # no temporary folder left behind
     # a second run into the existing folder replaces the files
-    rc, out, _ = run_cli(["--data", str(table), *SMALL, "--seed", "1", "--json", "--out", str(out_dir)], capsys)
+    rc, out, _ = run_cli(["--data", str(table), *SMALL, "--method", "adaptive", "--seed", "1", "--json", "--out",
+                          str(out_dir)], capsys)
     assert rc == 0 and json.loads((out_dir / "summary.json").read_text())["seed"] == 1
     assert [p.name for p in tmp_path.iterdir()] == ["result"]
 
@@ -57,14 +59,15 @@ def test_json_and_files(table, tmp_path, capsys):
 def test_readable_summary_paper_method(table, capsys):
     rc, out, _ = run_cli(["--data", str(table), *SMALL, "--method", "paper"], capsys)
     assert rc == 0
-    assert "P(collision) =" in out and "method paper" in out and "crude MC:" in out
+    assert "P(collision) per cut-in =" in out and "paper method" in out and "importance sampling:" in out
 
 
 def test_student_wide_kernel_is_used_and_reported(table, capsys):
-    rc, out, err = run_cli(["--data", str(table), *SMALL, "--json", "--wide-kernel", "student"], capsys)
+    adaptive = [*SMALL, "--method", "adaptive", "--json"]
+    rc, out, err = run_cli(["--data", str(table), *adaptive, "--wide-kernel", "student"], capsys)
     assert rc == 0, err
     student = json.loads(out)
-    rc, out, err = run_cli(["--data", str(table), *SMALL, "--json"], capsys)
+    rc, out, err = run_cli(["--data", str(table), *adaptive], capsys)
     gaussian = json.loads(out)
     assert student["wide_kernel"] == "student" and gaussian["wide_kernel"] == "gaussian"
     assert student["probability"] != gaussian["probability"]  # same seed: only the importance density differs
@@ -90,6 +93,12 @@ def test_bundled_data_prints_the_true_probability(capsys):
         (["--density", "gmm"], "--density"),
         (["--bootstrap", "-1"], "--bootstrap"),
         (["--wide-kernel", "cauchy"], "--wide-kernel"),
+        (["--rel-error", "0"], "--rel-error"),
+        (["--rel-error", "1"], "--rel-error"),
+        (["--rel-error", "-0.1"], "--rel-error"),
+        (["--rel-error", "nan"], "--rel-error"),
+        (["--max-simulations", "5000"], "below the crude Monte Carlo stage"),
+        (["--method", "adaptive", "--max-simulations", "15000"], "below the budget"),
     ],
 )
 def test_bad_input_exit_2_one_line_nothing_written(argv, needle, tmp_path, capsys):
@@ -115,3 +124,34 @@ def test_console_entry_point_bad_input():
                           capture_output=True, text=True, timeout=120)
     assert proc.returncode == 2
     assert proc.stderr.strip().count("\n") == 0 and "--n-critical" in proc.stderr and proc.stdout == ""
+
+
+def test_default_output_shows_simulation_data_and_combined_intervals(capsys):
+    # the default on the bundled data: crude MC to +-5 % (exact interval), the data uncertainty from bootstrap
+    # refits of the KDE beside it, and a combined interval that holds both
+    rc, out, err = run_cli(["--json", "--quiet"], capsys)
+    assert rc == 0, err
+    s = json.loads(out)
+    assert s["estimator"] == "crude MC" and s["method"] == "auto" and s["target_met"]
+    assert (s["ci_high"] - s["ci_low"]) / 2 <= 0.05 * s["probability"]
+    assert s["bootstrap"]["n"] == 20 and s["bootstrap"]["std"] > 0
+    total = (s["std_error"] ** 2 + s["bootstrap"]["std"] ** 2) ** 0.5
+    assert s["total_ci_low"] < s["ci_low"] and s["total_ci_high"] > s["ci_high"]
+    assert s["total_ci_high"] == pytest.approx(s["probability"] + 1.959963984540054 * total, rel=1e-12)
+    rc, out, _ = run_cli(["--quiet", "--bootstrap", "3"], capsys)
+    assert rc == 0
+    for text in ("P(collision) per cut-in", "exact binomial", "data (density) uncertainty", "combined",
+                 "choice of density estimator"):
+        assert text in out
+
+
+def test_rel_error_target_is_reached_and_the_cap_is_reported(table, capsys):
+    rc, out, err = run_cli(["--data", str(table), "--quiet", "--json", "--bootstrap", "0", "--rel-error", "0.2"],
+                           capsys)
+    assert rc == 0, err
+    s = json.loads(out)
+    assert s["target_met"] and (s["ci_high"] - s["ci_low"]) / 2 <= 0.2 * s["probability"]
+    rc, out, err = run_cli(["--data", str(table), "--quiet", "--bootstrap", "0", "--rel-error", "0.01",
+                            "--max-simulations", "20000"], capsys)
+    assert rc == 0, err
+    assert "precision target +-1 % not reached" in out

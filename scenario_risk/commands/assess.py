@@ -18,6 +18,19 @@ from scenario_risk.commands.common import load_parameters, whole_number
 from scenario_risk.errors import InputError
 
 DENSITIES = ("kde", "nf")
+# Bootstrap refits by default: the KDE keeps the full-data bandwidth (20 refits cost about a second;
+# scripts/bench_bootstrap.py compares the spread with bandwidths searched anew); a flow refit costs seconds.
+DEFAULT_BOOTSTRAP = {"kde": 20, "nf": 5}
+
+
+def _fraction(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a number between 0 and 1, got {text!r}") from None
+    if not (0 < value < 1):
+        raise argparse.ArgumentTypeError(f"expected a number between 0 and 1 (exclusive), got {text!r}")
+    return value
 RUNS_FILE, SUMMARY_FILE, PLOT_FILE = "runs.parquet", "summary.json", "assessment.png"
 
 
@@ -31,16 +44,26 @@ def register(subparsers) -> None:
     )
     p.add_argument("--data", type=Path, default=None, help="parameter table, .csv or .parquet (default: bundled)")
     p.add_argument("--density", choices=DENSITIES, default="kde", help="exposure density (default kde)")
-    p.add_argument("--method", choices=("adaptive", "paper"), default="adaptive",
-                   help="adaptive (default): staged, defensive IS; paper: the study's one-stage procedure")
+    p.add_argument("--method", choices=("auto", "adaptive", "paper"), default="auto",
+                   help="auto (default): crude Monte Carlo where it affords the precision target (exact interval), "
+                        "else adaptive; adaptive: staged, defensive importance sampling; paper: the study's "
+                        "one-stage procedure")
+    p.add_argument("--rel-error", type=_fraction, default=None, metavar="R",
+                   help="keep simulating until the 95 %% half-width is at most R x P (default 0.05 for auto; "
+                        "adaptive and paper: their fixed budget unless given)")
+    p.add_argument("--max-simulations", type=whole_number(1), default=None, metavar="N",
+                   help="cap on all simulations (default 1e7); the output says when it stopped the run first")
     p.add_argument("--wide-kernel", choices=("gaussian", "student"), default="gaussian",
                    help="adaptive: kernels of the wide defensive component (default gaussian); student (t, 3 "
                         "degrees of freedom) suits exposure densities with power-law tails, not a KDE's")
     p.add_argument("--n-mc", type=whole_number(1), default=10_000, help="crude Monte Carlo runs (default 10000)")
     p.add_argument("--n-critical", type=whole_number(1), default=200, help="critical runs for the IS density (default 200)")
     p.add_argument("--n-is", type=whole_number(1), default=10_000, help="importance-sampling runs (default 10000)")
-    p.add_argument("--bootstrap", type=whole_number(0), default=0, metavar="B",
-                   help="refit the density on B bootstrap resamples of the data (data uncertainty; default 0)")
+    p.add_argument("--bootstrap", type=whole_number(0), default=None, metavar="B",
+                   help="refit the density on B bootstrap resamples of the data and re-weight the same runs: the "
+                        f"data uncertainty, shown beside the simulation's with a combined interval (default "
+                        f"{DEFAULT_BOOTSTRAP['kde']} for kde, with its bandwidth kept, {DEFAULT_BOOTSTRAP['nf']} for "
+                        "nf; 0: off)")
     p.add_argument("--seed", type=int, default=0, help="seed of every draw (default 0)")
     p.add_argument("--out", type=Path, default=None,
                    help=f"folder for {RUNS_FILE} (every run), {SUMMARY_FILE} and {PLOT_FILE}")
@@ -69,6 +92,18 @@ def _fitter(kind: str, seed: int):
     return lambda X: NormalizingFlow(seed=seed).fit(X)
 
 
+def _refitter(kind: str, density, seed: int):
+    """Bootstrap refits: the KDE with the full-data bandwidth kept (cheap); the flow refitted with new seeds."""
+    if kind == "kde":
+        from scenario_risk.density import KDE
+
+        return lambda X: KDE(bandwidth=density.loo_bandwidth_).fit(X)
+    from scenario_risk.density import NormalizingFlow
+
+    seeds = iter(range(seed + 1, seed + 1_000_000))
+    return lambda X: NormalizingFlow(seed=next(seeds)).fit(X)
+
+
 def run(args: argparse.Namespace) -> int:
     from scenario_risk.assessor import Adaptive, Assessor, ImportanceSampling, RiskWarning
 
@@ -77,6 +112,14 @@ def run(args: argparse.Namespace) -> int:
         ImportanceSampling(args.n_mc, args.n_critical, args.n_is)
     except ValueError as exc:
         raise InputError(str(exc).replace("n_critical", "--n-critical").replace("n_mc", "--n-mc")) from None
+    if args.max_simulations is not None and args.max_simulations < args.n_mc:
+        raise InputError(f"--max-simulations {args.max_simulations} is below the crude Monte Carlo stage "
+                         f"(--n-mc {args.n_mc})")
+    if (args.max_simulations is not None and args.method != "auto"
+            and args.max_simulations < args.n_mc + args.n_is):
+        raise InputError(f"--max-simulations {args.max_simulations} is below the budget --n-mc + --n-is = "
+                         f"{args.n_mc + args.n_is}")
+    n_boot = DEFAULT_BOOTSTRAP[args.density] if args.bootstrap is None else args.bootstrap
     _check_out(args.out)
     X = load_parameters(args.data, "assess")
     progress = not args.quiet
@@ -94,9 +137,9 @@ def run(args: argparse.Namespace) -> int:
         warnings.simplefilter("ignore", RiskWarning)  # they are in the summary
         est = assessor.estimate(
             density, method=args.method, n_mc=args.n_mc, n_critical=args.n_critical, n_is=args.n_is,
-            seed=args.seed, options=Adaptive(wide_kernel=args.wide_kernel), n_bootstrap=args.bootstrap,
-            data=X if args.bootstrap else None,
-            refit=fit if args.bootstrap else None,
+            seed=args.seed, options=Adaptive(wide_kernel=args.wide_kernel), rel_error=args.rel_error,
+            max_simulations=args.max_simulations, n_bootstrap=n_boot, data=X if n_boot else None,
+            refit=_refitter(args.density, density, args.seed) if n_boot else None,
         )
     t_est = time.perf_counter() - t0
 
@@ -139,7 +182,9 @@ def _json_default(x):
 def _text(est, summary: dict, args) -> str:
     lines = [f"data: {summary['data']} ({summary['n_data']} cut-ins); density: {args.density} "
              f"(fitted in {summary['fit_seconds']:.1f} s); estimated in {summary['estimate_seconds']:.1f} s",
-             est.summary()]
+             est.summary(per="cut-in"),
+             f"  no interval here holds the choice of density estimator ({args.density}): another estimator fitted "
+             "on the same data can differ by more (see the README's study)"]
     if "true_probability" in summary:
         lines.append(f"  true P of the synthetic world behind the bundled data: {summary['true_probability']:.4g} "
                      f"(std. error {summary['true_std_error']:.2g}); the estimate is under the fitted density")
