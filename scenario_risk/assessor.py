@@ -52,7 +52,7 @@ AUTO_REL_ERROR = 0.05
 DEFAULT_MAX_SIMULATIONS = 10_000_000
 # Crude Monte Carlo runs method="auto" may spend when the default simulator (the fused FSM rollout, about a
 # million runs a second) is used; a user's simulator or policy is taken to be expensive (0) unless told otherwise.
-FAST_CRUDE_LIMIT = 5_000_000
+FAST_CRUDE_LIMIT = 20_000_000
 
 
 class RiskWarning(UserWarning):
@@ -98,6 +98,9 @@ class Adaptive:
     final_factor: int = 1  # the final density is fitted on up to final_factor * n_critical weighted collisions
     wide_kernel: str = "gaussian"  # kernels of the wide component: "gaussian", or "student" (t with wide_df degrees
     wide_df: float = 3.0  # of freedom: power-law tails, for heavy-tailed exposure densities; needs a KDE q)
+    tail_share: float = 0.3  # final density only: this part of kde_share goes to product Student-t kernels
+    tail_df: float = 1.0  # on the same centres (tail_df degrees of freedom, bandwidth tail_factor x the KDE's)
+    tail_factor: float = 1.0
 
     def __post_init__(self) -> None:
         if not 0 < self.stage_fraction <= 0.5 / max(self.max_stages, 1):
@@ -113,6 +116,11 @@ class Adaptive:
             raise ValueError(f"wide_kernel must be 'gaussian' or 'student', got {self.wide_kernel!r}")
         if not (math.isfinite(self.wide_df) and self.wide_df > 0):
             raise ValueError(f"wide_df must be a positive number, got {self.wide_df!r}")
+        if not 0 <= self.tail_share < self.kde_share:
+            raise ValueError(f"tail_share must be >= 0 and below kde_share, got {self.tail_share!r}")
+        if not (math.isfinite(self.tail_df) and self.tail_df > 0 and math.isfinite(self.tail_factor)
+                and self.tail_factor > 0):
+            raise ValueError("tail_df and tail_factor must be positive numbers")
 
 
 # ---------------------------------------------------------------------------------------------------------------
@@ -378,7 +386,7 @@ class Assessor:
     importance_density: (X, bandwidth_factor=1.0) -> density fitted on the critical runs (default: the KDE).
     batch_size: runs per simulator call. progress: progress bars on stderr (simulation, density evaluation,
     bootstrap; only on a terminal). crude_limit: the most crude Monte Carlo runs method="auto" may spend on the
-    answer (default: 5e6 for the built-in fused FSM rollout, about a million runs a second; 0 for a user's
+    answer (default: 2e7 for the built-in fused FSM rollout, about a million runs a second; 0 for a user's
     simulator or policy, which is taken to be expensive: give a number for a fast one).
 
     >>> import numpy as np, pandas as pd
@@ -690,7 +698,7 @@ class Assessor:
                 order = sampling.criticality_order(collided, out_all["min_ttc"])  # collisions tie: all of them
                 chosen = order[: budget.n_critical]
             critical = X_all[chosen]
-            q = self._defensive(density, critical, options)
+            q = self._defensive(density, critical, options, final=final)
             stages[-1]["critical_collisions"] = int(collided[chosen].sum())
             if final:
                 break
@@ -713,9 +721,17 @@ class Assessor:
             offset += len(frame)
         return q, budget.n_is - used
 
-    def _defensive(self, density: Density, critical: np.ndarray, options: Adaptive) -> Density:
+    def _defensive(self, density: Density, critical: np.ndarray, options: Adaptive, final: bool = False) -> Density:
         kde = self.importance_density(critical)
         components, shares = [kde], [options.kde_share]
+        h = getattr(kde, "loo_bandwidth_", None)
+        if final and options.tail_share > 0 and h is not None and hasattr(kde, "scale_"):
+            # product Student-t kernels: along every axis their tails fall as a power, so p / q stays bounded
+            # where p restricted to the failure set has power-law tails that a Gaussian KDE cuts off
+            components.append(sampling.ProductStudentKernelDensity(critical, kde.scale_,
+                                                                   options.tail_factor * float(h), options.tail_df))
+            shares = [options.kde_share - options.tail_share]
+            shares.append(options.tail_share)
         if options.wide_share > 0:
             # the same kernel centres, wider; reuse the fitted bandwidth where the density exposes it
             h = getattr(kde, "loo_bandwidth_", None)

@@ -289,6 +289,47 @@ class StudentKernelDensity:
 
 
 
+class ProductStudentKernelDensity:
+    """Kernel density with product Student-t kernels: (1/n) sum_i prod_k t_df((x_k - x_ik) / (h s_k)) / (h s_k).
+
+    centers (n, d), scale (d,), bandwidth h (scaled units), df > 0. Unlike the multivariate t (whose density falls
+    as r^-(df + d) in every direction), a product kernel falls as |x_k|^-(df + 1) along each axis, so it keeps
+    p / q bounded where p's marginal tails are power laws of index df or heavier.
+    """
+
+    def __init__(self, centers: np.ndarray, scale: np.ndarray, bandwidth: float, df: float, chunk: int = 2048):
+        Z = np.asarray(centers, dtype=float)
+        s = np.asarray(scale, dtype=float)
+        if Z.ndim != 2 or s.shape != (Z.shape[1],) or not (np.all(s > 0) and bandwidth > 0 and df > 0):
+            raise ValueError("Student kernels need centers (n, d), a positive scale (d,), bandwidth and df")
+        self.scale, self.bandwidth, self.df, self.chunk = s, float(bandwidth), float(df), int(chunk)
+        self.centers = Z / s
+        n, d = Z.shape
+        self._const = (d * (special.gammaln(0.5 * (df + 1)) - special.gammaln(0.5 * df) - 0.5 * math.log(df * math.pi))
+                       - math.log(n) - d * math.log(self.bandwidth) - float(np.log(s).sum()))
+
+    def log_prob(self, X: np.ndarray) -> np.ndarray:
+        from scenario_risk.student_kernels import log_sum_product_t
+
+        U = np.ascontiguousarray(np.asarray(X, dtype=float) / self.scale)
+        return log_sum_product_t(U, np.ascontiguousarray(self.centers), self.bandwidth, self.df) + self._const
+
+    def log_prob_numpy(self, X: np.ndarray) -> np.ndarray:
+        """The same in plain numpy (the compiled kernel's test oracle)."""
+        U = np.asarray(X, dtype=float) / self.scale
+        out = np.empty(U.shape[0])
+        for a in range(0, U.shape[0], self.chunk):
+            r = (U[a : a + self.chunk, None, :] - self.centers[None]) / self.bandwidth
+            out[a : a + self.chunk] = special.logsumexp(
+                -0.5 * (self.df + 1) * np.log1p(r * r / self.df).sum(-1), axis=1)
+        return out + self._const
+
+    def sample(self, n: int, rng) -> np.ndarray:
+        rng = as_rng(rng)
+        i = rng.integers(self.centers.shape[0], size=n)
+        return (self.centers[i] + self.bandwidth * rng.standard_t(self.df, (n, self.centers.shape[1]))) * self.scale
+
+
 class Mixture:
     """Finite mixture sum_j a_j q_j of densities; weights are normalised.
 

@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import argparse
 import math
+import os
 import sys
 import time
 import warnings
@@ -50,8 +51,9 @@ def run_one(density, method: str, seed: int, reference=None, n_is: int = 10_000,
             truth: tuple[float, float] | None = None, rel_error: float | None = None) -> dict:
     """One estimate under density, scored against truth = (P, its standard error) (default: the density's own
     true_probability and true_std_error, as the synthetic world has them). The interval covers when it holds the
-    truth widened by the truth's own error: [lo - 1.96 se_truth, hi + 1.96 se_truth] (a few tenths of a per cent
-    of P)."""
+    truth once the truth's own error is added to each side in quadrature: P - hypot(P - lo, 1.96 se_truth) <=
+    truth <= P + hypot(hi - P, 1.96 se_truth) (the reference's 0.3-0.7 % widens a 5 % half-width by a few
+    hundredths of a per cent)."""
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", RiskWarning)
         est = Assessor().estimate(density, method=method, seed=seed, n_is=n_is, options=options,
@@ -59,7 +61,10 @@ def run_one(density, method: str, seed: int, reference=None, n_is: int = 10_000,
     truth, se_truth = truth or (density.true_probability, density.true_std_error)
     lo, hi = est.ci
     row = {"method": method, "seed": seed, "estimate": est.probability, "std_error": est.std_error,
-           "covered": lo - 1.96 * se_truth <= truth <= hi + 1.96 * se_truth, "reliable": est.reliable,
+           "ci_low": lo, "ci_high": hi,
+           "covered": (est.probability - math.hypot(est.probability - lo, 1.96 * se_truth) <= truth
+                       <= est.probability + math.hypot(hi - est.probability, 1.96 * se_truth)),
+           "reliable": est.reliable,
            "pareto_k": est.pareto_k, "rel_half_width": est.rel_half_width, "n_simulations": est.n_simulations,
            "estimator": est.estimator}
     if reference is not None and est.importance_density is not None:
@@ -71,16 +76,18 @@ def run_one(density, method: str, seed: int, reference=None, n_is: int = 10_000,
     return row
 
 
-def summarise(runs: pd.DataFrame, truth: float) -> pd.DataFrame:
-    """One row per method: coverage, the mean against the truth, the spread of the estimates against the median
-    reported standard error (should be <= 1.25), the median relative half-width and simulations, the flags."""
+def summarise(runs: pd.DataFrame, truth: float, se_truth: float = 0.0) -> pd.DataFrame:
+    """One row per method: coverage, the mean against the truth (z: in standard errors of the mean and of the
+    truth together), the spread of the estimates against the median reported standard error (should be <= 1.25),
+    the median relative half-width and simulations, the flags."""
     rows = []
     for method, g in runs.groupby("method", sort=False):
         sd = g["estimate"].std(ddof=1)
         rel = g["reliable"].astype(bool)
         rows.append({"method": method, "seeds": len(g), "coverage %": round(100 * g["covered"].mean(), 1),
-                     "mean / truth": round(g["estimate"].mean() / truth, 3),
-                     "z of mean": round((g["estimate"].mean() - truth) / (sd / math.sqrt(len(g))), 2),
+                     "mean / truth": round(g["estimate"].mean() / truth, 4),
+                     "z of mean": round((g["estimate"].mean() - truth) / math.hypot(sd / math.sqrt(len(g)), se_truth),
+                                        2),
                      "sd / median SE": round(sd / g["std_error"].median(), 2),
                      "median half-width %": round(100 * g["rel_half_width"].median(), 1),
                      "median simulations": int(g["n_simulations"].median()),
@@ -125,6 +132,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--wide-kernel", default="gaussian", choices=["gaussian", "student"],
                     help="kernels of the adaptive method's wide component (Adaptive.wide_kernel)")
     ap.add_argument("--n-is", type=int, default=10_000, help="importance-sampling runs per estimate")
+    ap.add_argument("--rows", default=None, metavar="FILE.csv",
+                    help="also write every seed's row (exposure, method, estimate, interval, flags) to this file")
     ap.add_argument("--true-error", type=int, default=0, metavar="N",
                     help="also each run's true relative standard error, from the collisions of N crude runs")
     args = ap.parse_args(argv)
@@ -141,8 +150,12 @@ def main(argv: list[str] | None = None) -> int:
                              truth, args.rel_error) for seed in range(args.seeds)]
         print(f"\n{name}: reference P = {truth[0]:.4e} +- {truth[1]:.1e} ({time.perf_counter() - t0:.0f} s)",
               flush=True)
-        print(summarise(pd.DataFrame(rows), truth[0]).to_string(index=False, float_format=lambda v: f"{v:.3g}"),
-              flush=True)
+        table = pd.DataFrame(rows)
+        print(summarise(table, *truth).to_string(index=False, float_format=lambda v: f"{v:.4g}"), flush=True)
+        if args.rows:
+            table.insert(0, "exposure", name)
+            table["truth"], table["truth_se"] = truth
+            table.to_csv(args.rows, mode="a", header=not os.path.exists(args.rows), index=False)
     return 0
 
 

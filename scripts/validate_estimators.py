@@ -7,7 +7,10 @@ whose failure set has a closed-form probability:
 The simulator reports collision, a min-TTC-like margin (distance to the failure set, 0 on collision) and an
 impact-speed-like depth. The importance densities are the project's KDE, as in the cut-in.
 
-    python scripts/validate_estimators.py --seeds 100            # the table of the README (several minutes)
+    python scripts/validate_estimators.py --seeds 200 --exposure gaussian student   # the README's table (the
+        # default method, auto: on a user's simulator, taken to be expensive, the adaptive IS to +-5 %)
+    python scripts/validate_estimators.py --seeds 200 --method adaptive paper       # the fixed-budget methods
+    python scripts/validate_estimators.py --seeds 100 --rel-error 0.1 --p 1e-3 1e-5 # simulations for +-10 %
     python scripts/validate_estimators.py --seeds 10 --p 1e-3    # a quick look
     python scripts/validate_estimators.py --true-error --shape corner --p 1e-3 --seeds 20
         # per seed: the reported relative standard error against the true one of the same importance density
@@ -17,6 +20,7 @@ from __future__ import annotations
 
 import argparse
 import math
+import os
 import sys
 import time
 import warnings
@@ -26,10 +30,11 @@ import pandas as pd
 from scipy import stats
 
 from scenario_risk.assessor import Adaptive, Assessor, RiskWarning
+from scenario_risk.sampling import Z95
 
 SHAPES = ("linear", "corner")
-METHODS = ("adaptive", "paper")
-PROBABILITIES = (1e-3, 1e-4, 3e-5, 1e-5, 1e-6)
+METHODS = ("auto", "adaptive", "paper")
+PROBABILITIES = (1e-3, 1e-4, 1e-5, 1e-6)
 
 
 class Gaussian:
@@ -96,16 +101,18 @@ class Problem:
 
 
 def run_one(problem: Problem, method: str, seed: int, n_mc=10_000, n_critical=200, n_is=10_000,
-            options: Adaptive | None = None) -> dict:
+            options: Adaptive | None = None, rel_error: float | None = None) -> dict:
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", RiskWarning)
         est = Assessor(simulator=problem).estimate(problem.density, method=method, n_mc=n_mc,
-                                                   n_critical=n_critical, n_is=n_is, seed=seed, options=options)
+                                                   n_critical=n_critical, n_is=n_is, seed=seed, options=options,
+                                                   rel_error=rel_error)
     lo, hi = est.ci
     return {"exposure": problem.density.name, "shape": problem.shape, "P": problem.probability, "method": method,
             "seed": seed, "estimate": est.probability, "std_error": est.std_error, "ci_low": lo, "ci_high": hi,
             "covered": lo <= problem.probability <= hi, "reliable": est.reliable, "pareto_k": est.pareto_k,
-            "collisions_is": est.collisions_is, "n_simulations": est.n_simulations}
+            "collisions_is": est.collisions_is, "n_simulations": est.n_simulations,
+            "rel_half_width": est.rel_half_width, "target_met": est.target_met}
 
 
 def true_error(problem: Problem, method: str, seed: int, n_draws: int = 400_000) -> dict:
@@ -126,26 +133,38 @@ def true_error(problem: Problem, method: str, seed: int, n_draws: int = 400_000)
     v = np.where(problem(Y)["collision"].to_numpy(), np.exp(problem.density.log_prob(Y) - q.log_prob(Y)), 0.0)
     return {"method": method, "shape": problem.shape, "P": problem.probability, "seed": seed,
             "reported rel. SE": est.std_error / problem.probability,
-            "true rel. SE": math.sqrt(v.var() / est.n_is) / problem.probability,
+            "true rel. SE": math.sqrt(v.var() / est.n_final) / problem.probability,
             "estimate / truth": est.probability / problem.probability, "pareto_k": est.pareto_k}
 
 
+def crude_runs_for(p: float, rel_se: float) -> float:
+    """Crude MC runs whose relative standard error is rel_se: (1 - P) / (P rel_se^2)."""
+    return (1 - p) / (p * rel_se**2)
+
+
 def summarise(runs: pd.DataFrame) -> pd.DataFrame:
-    """Per method, shape and P: coverage, mean / truth and its z-score, flagged share, coverage when not flagged."""
+    """Per method, shape and P: coverage, mean / truth and its z-score, the spread of the estimates against the
+    median reported standard error (should be <= 1.25), flagged share, coverage when not flagged, simulations and
+    how many fewer than crude MC needs for the median relative half-width reached."""
     rows = []
     for (method, exposure, shape, p), g in runs.groupby(["method", "exposure", "shape", "P"], sort=False):
         mean = g["estimate"].mean()
-        sem = g["estimate"].std(ddof=1) / math.sqrt(len(g))
+        sd = g["estimate"].std(ddof=1)
+        sem = sd / math.sqrt(len(g))
         ok = g[g["reliable"]]
+        half = g["rel_half_width"].replace(np.inf, np.nan).median()
+        sims = g["n_simulations"].median()
         rows.append({
             "method": method, "exposure": exposure, "shape": shape, "P": p, "seeds": len(g),
             "coverage %": 100 * g["covered"].mean(),
             "mean/truth": mean / p,
             "z of mean": (mean - p) / sem if sem > 0 else float("nan"),
-            "sd of estimates / truth": g["estimate"].std(ddof=1) / p,
-            "median rel. SE": (g["std_error"] / p).median(),
+            "sd / median SE": sd / g["std_error"].median() if g["std_error"].median() > 0 else float("nan"),
+            "median half-width %": 100 * half,
             "flagged %": 100 * (1 - g["reliable"].mean()),
             "coverage unflagged %": 100 * ok["covered"].mean() if len(ok) else float("nan"),
+            "median simulations": sims,
+            "crude MC / ours": crude_runs_for(p, half / Z95) / sims if half == half else float("nan"),
         })
     return pd.DataFrame(rows)
 
@@ -160,7 +179,9 @@ def markdown(table: pd.DataFrame) -> str:
             if c == "P":
                 cells.append(f"{v:.0e}")
             elif isinstance(v, float):
-                cells.append(f"{v:.2f}" if c in ("mean/truth", "z of mean", "sd of estimates / truth", "median rel. SE") else f"{v:.0f}")
+                cells.append(f"{v:.2f}" if c in ("mean/truth", "z of mean", "sd / median SE") else
+                             f"{v:.1f}" if c in ("coverage %", "median half-width %", "flagged %",
+                                                 "coverage unflagged %") else f"{v:.0f}")
             else:
                 cells.append(str(v))
         lines.append("| " + " | ".join(cells) + " |")
@@ -172,8 +193,10 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--seeds", type=int, default=100)
     ap.add_argument("--p", type=float, nargs="+", default=list(PROBABILITIES))
     ap.add_argument("--shape", nargs="+", default=list(SHAPES), choices=SHAPES)
-    ap.add_argument("--method", nargs="+", default=list(METHODS), choices=METHODS)
-    ap.add_argument("--exposure", default="gaussian", choices=list(EXPOSURES),
+    ap.add_argument("--method", nargs="+", default=["auto"], choices=METHODS)
+    ap.add_argument("--rel-error", type=float, default=None,
+                    help="precision target of every estimate (default: the method's own, 0.05 for auto)")
+    ap.add_argument("--exposure", nargs="+", default=["gaussian"], choices=list(EXPOSURES),
                     help="gaussian (default) or student: independent Student-t marginals with 3 degrees of freedom "
                          "(corner region only: the linear one has no closed form there)")
     ap.add_argument("--wide-kernel", default="gaussian", choices=["gaussian", "student"],
@@ -183,22 +206,31 @@ def main(argv: list[str] | None = None) -> int:
                     help="per seed, the reported against the true relative standard error")
     args = ap.parse_args(argv)
     if args.true_error:
-        table = pd.DataFrame([true_error(Problem(shape, p, EXPOSURES[args.exposure]), method, seed) for method in args.method
-                              for shape in args.shape for p in args.p for seed in range(args.seeds)])
+        table = pd.DataFrame([true_error(Problem(shape, p, EXPOSURES[e]), method, seed) for e in args.exposure
+                              for method in args.method for shape in args.shape for p in args.p
+                              for seed in range(args.seeds) if not (e == "student" and shape == "linear")])
         print(table.to_string(index=False, float_format=lambda v: f"{v:.3g}"))
         return 0
+    print(f"python scripts/validate_estimators.py {' '.join(argv if argv is not None else sys.argv[1:])}")
     rows = []
     t0 = time.perf_counter()
     for method in args.method:
-        for shape in args.shape:
-            for p in args.p:
-                problem = Problem(shape, p, EXPOSURES[args.exposure])
-                rows += [run_one(problem, method, seed, options=Adaptive(wide_kernel=args.wide_kernel))
-                         for seed in range(args.seeds)]
-                print(f"{method:8s} {shape:6s} P={p:.0e} done ({time.perf_counter() - t0:.0f} s)", file=sys.stderr)
-    runs = pd.DataFrame(rows)
-    if args.csv:
-        runs.to_csv(args.csv, index=False)
+        for exposure in args.exposure:
+            for shape in args.shape:
+                if exposure == "student" and shape == "linear":
+                    continue  # no closed-form probability
+                for p in args.p:
+                    problem = Problem(shape, p, EXPOSURES[exposure])
+                    part = pd.DataFrame([run_one(problem, method, seed, options=Adaptive(wide_kernel=args.wide_kernel),
+                                                 rel_error=args.rel_error) for seed in range(args.seeds)])
+                    rows.append(part)
+                    line = summarise(part).iloc[0]
+                    print(f"{method} {exposure} {shape} P={p:.0e}: coverage {line['coverage %']:.1f} %, mean/truth "
+                          f"{line['mean/truth']:.3f}, sd/median SE {line['sd / median SE']:.2f} "
+                          f"({time.perf_counter() - t0:.0f} s)", file=sys.stderr, flush=True)
+                    if args.csv:
+                        part.to_csv(args.csv, mode="a", header=not os.path.exists(args.csv), index=False)
+    runs = pd.concat(rows, ignore_index=True)
     print(markdown(summarise(runs)))
     return 0
 
