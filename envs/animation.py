@@ -1,9 +1,15 @@
-"""Pictures of one cut-in: frames from the highway-env renderer, saved as an animated GIF or a PNG strip."""
+"""Pictures of one cut-in: highway-env frames with captions, a legend, the direction of travel and a scale bar,
+saved as an animated GIF or a PNG strip of six moments (the collision frame always among them, outlined in red).
+
+The view follows the ego; traffic drives from left to right. Files are written whole or not at all, with the
+permissions of an ordinary new file (0666 minus the umask: 0644 under the usual 022), never mkstemp's 0600.
+"""
 
 from __future__ import annotations
 
 import os
 import tempfile
+from dataclasses import dataclass
 from pathlib import Path
 
 import gymnasium
@@ -12,24 +18,52 @@ import numpy as np
 from envs.fsm import FSM
 from envs.observation import OBS_FIELDS
 
+SCALE_BAR_M = 10.0
+"""Length of the scale bar drawn under every frame [m]."""
+
+_COLLISION_RGB = (220, 20, 20)
+_BAND_RGB = (255, 255, 255)
+_TEXT_RGB = (20, 20, 20)
+
+
+@dataclass(frozen=True)
+class Legend:
+    """What a frame needs for its legend: the renderer's scale [px/m] and the two vehicles' colours (RGB)."""
+
+    px_per_m: float = 9.0
+    ego_rgb: tuple[int, int, int] = (50, 200, 0)
+    cutin_rgb: tuple[int, int, int] = (200, 60, 60)
+    ego_name: str = "ego (FSM, the system under test)"
+    cutin_name: str = "cut-in vehicle"
+
 
 def _caption(obs: np.ndarray, info: dict) -> str:
     o = dict(zip(OBS_FIELDS, obs))
-    text = (f"t = {info['time_s']:4.1f} s   gap {o['gap']:5.1f} m   lateral gap {max(o['lateral_gap'], 0):3.1f} m   "
+    text = (f"t = {info['time_s']:4.1f} s   bumper gap {o['gap']:5.1f} m   lateral gap {max(o['lateral_gap'], 0):3.1f} m   "
             f"ego {o['ego_speed']:4.1f} m/s ({o['ego_accel']:+4.1f} m/s²)   cut-in {o['other_speed']:4.1f} m/s")
     if info["collision"]:
         text += f"   COLLISION at {info['impact_speed']:.2f} m/s"
     return text
 
 
-def run_frames(params, policy=None, every: int = 1) -> tuple[list[np.ndarray], list[str], dict]:
+def run_frames(params, policy=None, every: int = 1, progress: bool = False) -> tuple[list[np.ndarray], list[str], dict]:
     """Run one cut-in with `policy` (default the FSM).
 
-    Returns every `every`-th frame (H, W, 3) uint8 (the last one always), a caption per frame, the final info.
+    Returns every `every`-th frame (H, W, 3) uint8 (the last one always), a caption per frame, and the final
+    info, with "legend" (a `Legend`: the renderer's scale and the vehicles' colours) added. progress: a bar over
+    the steps on stderr, shown only when stderr is a terminal (tqdm's disable=None).
     """
+    from tqdm.auto import tqdm
+
+    from envs.physics import HORIZON_STEPS
+
     env = gymnasium.make("scenario_risk/CutIn-v0", render_mode="rgb_array")
+    bar = tqdm(total=HORIZON_STEPS, desc="rendering", unit="step", leave=False, disable=None if progress else True)
     policy = policy or FSM()
     obs, info = env.reset(options={"params": params})
+    base = env.unwrapped
+    legend = Legend(px_per_m=float(base.config["scaling"]), ego_rgb=tuple(base.vehicle.color),
+                    cutin_rgb=tuple(base.cutin_vehicle.color))
     if hasattr(policy, "reset"):
         policy.reset(1)
     frames, captions, k = [env.render()], [_caption(obs, info)], 0
@@ -37,49 +71,124 @@ def run_frames(params, policy=None, every: int = 1) -> tuple[list[np.ndarray], l
     while not (terminated or truncated):
         obs, _, terminated, truncated, info = env.step(policy.act(obs[None, :])[0])
         k += 1
+        bar.update(1)
         if k % every == 0 or terminated or truncated:
             frames.append(env.render())
             captions.append(_caption(obs, info))
+    bar.close()
     env.close()
-    return frames, captions, info
+    return frames, captions, dict(info, legend=legend)
 
 
-def _strip_figure(frames: list[np.ndarray], captions: list[str], rows: int):
-    import matplotlib
+def _font(size: int, bold: bool = False):
+    from matplotlib import font_manager
+    from PIL import ImageFont
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    path = font_manager.findfont(font_manager.FontProperties(family="DejaVu Sans", weight="bold" if bold else "normal"))
+    return ImageFont.truetype(path, size)
 
+
+def annotate(frame: np.ndarray, caption: str, legend: Legend | None = None, key: bool = True) -> np.ndarray:
+    """One frame made readable on its own: the caption above; below (key=True), the legend naming both vehicles,
+    the direction of travel and a scale bar of SCALE_BAR_M metres (at the renderer's scale). A collision frame (its
+    caption says COLLISION) gets a red outline and a red caption. Returns a new (H', W, 3) uint8 image."""
+    from PIL import Image, ImageDraw
+
+    legend = legend or Legend()
+    h, w = frame.shape[:2]
+    top, bottom, pad = 24, 26 if key else 0, 6
+    collision = "COLLISION" in caption
+    img = Image.new("RGB", (w, h + top + bottom), _BAND_RGB)
+    img.paste(Image.fromarray(np.ascontiguousarray(frame[..., :3])), (0, top))
+    draw = ImageDraw.Draw(img)
+    small, bold = _font(12), _font(12, bold=True)
+    draw.text((pad, 5), caption, fill=_COLLISION_RGB if collision else _TEXT_RGB, font=bold if collision else small)
+    if collision:
+        draw.rectangle([0, top, w - 1, top + h - 1], outline=_COLLISION_RGB, width=4)
+    if not key:
+        return np.asarray(img)
+    y = top + h + 7
+    x = pad
+    for rgb, name in ((legend.ego_rgb, legend.ego_name), (legend.cutin_rgb, legend.cutin_name)):
+        draw.rectangle([x, y, x + 22, y + 10], fill=tuple(int(c) for c in rgb), outline=(60, 60, 60))
+        draw.text((x + 28, y - 2), name, fill=_TEXT_RGB, font=small)
+        x += 28 + int(draw.textlength(name, font=small)) + 22
+    # direction of travel: an arrow pointing right
+    draw.text((x, y - 2), "direction of travel", fill=_TEXT_RGB, font=small)
+    x += int(draw.textlength("direction of travel", font=small)) + 6
+    draw.line([x, y + 5, x + 34, y + 5], fill=_TEXT_RGB, width=2)
+    draw.polygon([(x + 40, y + 5), (x + 32, y), (x + 32, y + 10)], fill=_TEXT_RGB)
+    # scale bar, right-aligned
+    bar = int(round(SCALE_BAR_M * legend.px_per_m))
+    label = f"{SCALE_BAR_M:g} m (view follows the ego)"
+    x1 = w - pad - int(draw.textlength(label, font=small)) - 8
+    x0 = x1 - bar
+    draw.line([x0, y + 5, x1, y + 5], fill=_TEXT_RGB, width=2)
+    draw.line([x0, y, x0, y + 10], fill=_TEXT_RGB, width=2)
+    draw.line([x1, y, x1, y + 10], fill=_TEXT_RGB, width=2)
+    draw.text((x1 + 8, y - 2), label, fill=_TEXT_RGB, font=small)
+    return np.asarray(img)
+
+
+def _strip(frames: list[np.ndarray], captions: list[str], legend: Legend | None, rows: int) -> np.ndarray:
+    """rows moments, evenly spaced, the first and the last (the collision, if any) always included."""
     pick = np.unique(np.linspace(0, len(frames) - 1, min(rows, len(frames))).round().astype(int))
-    h, w = frames[0].shape[:2]
-    fig, axes = plt.subplots(len(pick), 1, figsize=(w / 100, len(pick) * (h / 100 + 0.3)), squeeze=False)
-    for ax, i in zip(axes[:, 0], pick):
-        ax.imshow(frames[i])
-        ax.set_title(captions[i], fontsize=8, loc="left", family="monospace")
-        ax.set_axis_off()
-    fig.tight_layout()
-    return fig
+    crash = [i for i, c in enumerate(captions) if "COLLISION" in c]
+    if crash and crash[0] not in pick:
+        pick = np.unique(np.append(pick[:-1], crash[0]))
+    parts = [annotate(frames[i], captions[i], legend, key=(j == 0)) for j, i in enumerate(pick)]  # one key, on top
+    gap = np.full((8, parts[0].shape[1], 3), 255, dtype=np.uint8)
+    return np.concatenate([p for part in parts for p in (part, gap)][:-1])
 
 
-def save(frames: list[np.ndarray], path: str | Path, captions: list[str] | None = None, fps: float = 10.0) -> Path:
-    """Write frames as an animated GIF (.gif) or a captioned PNG strip of 6 moments (.png), whole or not at all."""
+def _check_target(path: Path) -> None:
+    folder = path.parent
+    if not folder.exists():
+        raise ValueError(f"{path}: folder {folder} does not exist (create it first)")
+    if not folder.is_dir():
+        raise ValueError(f"{path}: {folder} is a file, not a folder")
+    if path.is_dir():
+        raise ValueError(f"{path}: is a folder; the animation must be a file name")
+    if not os.access(folder, os.W_OK | os.X_OK):
+        raise ValueError(f"{path}: no permission to write in folder {folder}")
+
+
+def check_animation_path(path: str | os.PathLike) -> Path:
+    """Refuse an animation file name that cannot be written (suffix, folder, permission): ValueError naming it."""
+    path = Path(path)
+    if path.suffix.lower() not in (".gif", ".png"):
+        raise ValueError(f"animation file must end in .gif or .png, got {path.name!r}")
+    _check_target(path)
+    return path
+
+
+def save(frames: list[np.ndarray], path: str | os.PathLike, captions: list[str] | None = None, fps: float = 10.0,
+         legend: Legend | None = None) -> Path:
+    """Write frames as an animated GIF (.gif, every frame captioned, the last held 2 s) or a PNG strip of 6
+    moments (.png), each with the legend, direction of travel and scale bar; whole or not at all.
+
+    legend: from `run_frames`' info["legend"] (default: the env's standard scale and colours).
+    """
     import imageio.v3 as iio
 
-    path = Path(path)
+    path = check_animation_path(path)
     suffix = path.suffix.lower()
-    if suffix not in (".gif", ".png"):
-        raise ValueError(f"animation file must end in .gif or .png, got {path.name!r}")
-    fd, tmp = tempfile.mkstemp(suffix=suffix, dir=path.parent if path.parent.exists() else None)
+    captions = captions if captions is not None else [""] * len(frames)
+    if len(captions) != len(frames) or not frames:
+        raise ValueError(f"need one caption per frame and at least one frame, got {len(frames)} frames and "
+                         f"{len(captions)} captions")
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=suffix, dir=path.parent)
     os.close(fd)
     try:
         if suffix == ".gif":
-            iio.imwrite(tmp, np.stack(frames), extension=".gif", duration=1000.0 / fps, loop=0)
+            images = np.stack([annotate(f, c, legend) for f, c in zip(frames, captions)])
+            duration = [1000.0 / fps] * (len(images) - 1) + [2000.0]
+            iio.imwrite(tmp, images, extension=".gif", duration=duration, loop=0)
         else:
-            fig = _strip_figure(frames, captions or [""] * len(frames), rows=6)
-            fig.savefig(tmp, format="png", dpi=100)
-            import matplotlib.pyplot as plt
-
-            plt.close(fig)
+            iio.imwrite(tmp, _strip(frames, captions, legend, rows=6), extension=".png")
+        umask = os.umask(0)
+        os.umask(umask)
+        os.chmod(tmp, 0o666 & ~umask)
         os.replace(tmp, path)
     finally:
         if os.path.exists(tmp):

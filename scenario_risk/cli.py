@@ -2,7 +2,8 @@
 
 Each sub-command lives in its own module under `scenario_risk.commands` and provides
 `register(subparsers)`, which adds its parser and sets `func(args) -> int`.
-Bad input (any `ValueError`, argparse errors included) ends with exit status 2 and one line on stderr.
+Bad input (any `ValueError`, argparse errors included) and a file the user named that cannot be read or written
+(`OSError`) end with exit status 2 and one line on stderr, always `scenario-risk <command>: error: <what>`.
 """
 
 from __future__ import annotations
@@ -12,13 +13,30 @@ import importlib
 import sys
 
 # Sub-command modules, in the order `--help` lists them.
-COMMAND_MODULES = ("assess", "study", "simulate", "data", "extract_highd")
+COMMAND_MODULES = ("assess", "study", "simulate", "data", "extract_highd", "export")
 
 
 class _Parser(argparse.ArgumentParser):
+    """argparse with the tool's one error format; every (sub-)parser records its prog for main's errors."""
+
+    def __init__(self, *args, **kwargs):
+        super().__init__(*args, **kwargs)
+        self.set_defaults(_prog=self.prog)  # a sub-command's default overrides its parent's: the deepest wins
+
     def error(self, message: str) -> None:  # one line, exit 2, like every other bad input
-        print(f"scenario-risk: error: {message}", file=sys.stderr)
+        fail(self.prog, message)
         raise SystemExit(2)
+
+
+def fail(prog: str, message: str) -> None:
+    """The one error line of the command line: `scenario-risk <command>: error: <message>` on stderr."""
+    print(f"{prog}: error: {' '.join(str(message).split())}", file=sys.stderr)
+
+
+def _os_message(exc: OSError) -> str:
+    where = exc.filename if exc.filename2 is None else f"{exc.filename} -> {exc.filename2}"
+    what = exc.strerror or exc.__class__.__name__
+    return f"{where}: {what.lower()}" if where else what
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -37,13 +55,17 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
+    prog = getattr(args, "_prog", "scenario-risk")
     try:
         return int(args.func(args) or 0)
     except ValueError as exc:
-        print(f"scenario-risk {args.command}: error: {exc}", file=sys.stderr)
+        fail(prog, str(exc))
+        return 2
+    except OSError as exc:  # a path the user gave that cannot be read or written (checked early where possible)
+        fail(prog, _os_message(exc))
         return 2
     except KeyboardInterrupt:
-        print("scenario-risk: interrupted", file=sys.stderr)
+        print(f"{prog}: interrupted", file=sys.stderr)
         return 130
 
 

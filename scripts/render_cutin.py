@@ -17,7 +17,7 @@ def main() -> None:
     parser.add_argument("--out", default="cutin.gif", help=".gif (animated) or .png (strip)")
     args = parser.parse_args()
     frames, captions, info = run_frames([args.ego_speed, args.cutin_speed, args.lateral_speed, args.distance])
-    path = save(frames, args.out, captions)
+    path = save(frames, args.out, captions, legend=info["legend"])
     print(f"{path}: {len(frames)} frames; collision {info['collision']}, impact speed "
           f"{info['impact_speed']:.3f} m/s, min TTC {info['min_ttc']:.3f} s")
 

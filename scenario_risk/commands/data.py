@@ -33,10 +33,17 @@ def register(subparsers) -> None:
     risk.set_defaults(func=run_true_risk)
 
 
+def _check_table_name(path: Path) -> None:
+    if path.suffix.lower() not in (".csv", ".parquet", ".pq"):
+        raise InputError(f"{path}: unknown table format {path.suffix!r} (use .csv or .parquet)")
+
+
 def run_synthetic(args: argparse.Namespace) -> int:
     from scenario_risk.data.bundled_set import synthetic_table
-    from scenario_risk.data.writing import write_table
+    from scenario_risk.data.writing import check_output_file, write_table
 
+    _check_table_name(args.out)
+    check_output_file(args.out, "table")
     write_table(synthetic_table(args.n, args.seed), args.out)
     print(f"wrote {args.n} synthetic cut-ins (seed {args.seed}) to {args.out}", file=sys.stderr)
     return 0
@@ -46,10 +53,10 @@ def run_true_risk(args: argparse.Namespace) -> int:
     from scenario_risk.data.bundled_set import metadata
     from scenario_risk.data.synthetic import SyntheticWorld
     from scenario_risk.data.true_risk import crude_monte_carlo
-    from scenario_risk.data.writing import write_text
+    from scenario_risk.data.writing import check_output_file, write_text
 
-    if args.out is not None and not args.out.parent.exists():
-        raise InputError(f"{args.out}: folder {args.out.parent} does not exist")
+    if args.out is not None:
+        check_output_file(args.out, "metadata file")
     risk = crude_monte_carlo(SyntheticWorld(), args.n_runs, args.seed, chunk=args.chunk)
     command = f"scenario-risk data true-risk --n-runs {args.n_runs} --seed {args.seed}"
     text = json.dumps(metadata(risk, args.seed, command), indent=2) + "\n"

@@ -15,18 +15,18 @@ def register(subparsers) -> None:
     )
     parser.add_argument("dir", type=Path, help="highD data folder with XX_recordingMeta/tracksMeta/tracks.csv")
     parser.add_argument("--out", type=Path, required=True, help="output table, .csv or .parquet")
+    parser.add_argument("--quiet", action="store_true", help="no progress bar on stderr")
     parser.set_defaults(func=run)
 
 
 def run(args: argparse.Namespace) -> int:
     from scenario_risk.data.highd import extract_highd
-    from scenario_risk.data.writing import write_table
+    from scenario_risk.data.writing import check_output_file, write_table
 
     if args.out.suffix.lower() not in (".csv", ".parquet", ".pq"):
         raise InputError(f"{args.out}: unknown table format {args.out.suffix!r} (use .csv or .parquet)")
-    if not args.out.parent.exists():
-        raise InputError(f"{args.out}: folder {args.out.parent} does not exist")
-    table = extract_highd(args.dir)  # reads and checks everything before anything is written
+    check_output_file(args.out, "table")
+    table = extract_highd(args.dir, progress=not args.quiet)  # reads and checks everything before anything is written
     if table.empty:
         raise InputError(f"{args.dir}: no cut-in found (nothing written)")
     write_table(table, args.out)

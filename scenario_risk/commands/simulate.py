@@ -14,6 +14,7 @@ def register(subparsers) -> None:
         p.add_argument(name, type=float, help=f"{name} [{PARAM_UNITS[name]}]")
     p.add_argument("--animation", metavar="FILE", help="also write the run as an animated .gif or a .png strip")
     p.add_argument("--json", action="store_true", help="print the outcome as one JSON object")
+    p.add_argument("--quiet", action="store_true", help="no progress bar on stderr")
     p.set_defaults(func=run)
 
 
@@ -21,14 +22,17 @@ def run(args: argparse.Namespace) -> int:
     import envs
 
     params = [getattr(args, name) for name in PARAM_NAMES]
-    out = {key: value[0].item() for key, value in envs.rollout(envs.validate(params)).items()}
+    X = envs.validate(params)
+    if args.animation:
+        from envs.animation import check_animation_path
+
+        check_animation_path(args.animation)  # before any work: a bad name costs nothing
+    out = {key: value[0].item() for key, value in envs.rollout(X).items()}
     if args.animation:
         from envs.animation import run_frames, save
 
-        if not args.animation.lower().endswith((".gif", ".png")):
-            raise ValueError(f"--animation must end in .gif or .png, got {args.animation!r}")
-        frames, captions, _ = run_frames(params)
-        save(frames, args.animation, captions)
+        frames, captions, info = run_frames(params, progress=not args.quiet)
+        save(frames, args.animation, captions, legend=info["legend"])
     if args.json:
         print(json.dumps(dict(zip(PARAM_NAMES, params), **out)))
     else:

@@ -226,9 +226,16 @@ def extract_cutins(rec: Recording) -> pd.DataFrame:
     return pd.DataFrame(rows, columns=columns)
 
 
-def extract_highd(folder: str | os.PathLike) -> pd.DataFrame:
-    """Cut-ins of every recording in a highD `data/` folder, as one parameter table (PARAM_NAMES + ids)."""
-    tables = [extract_cutins(read_recording(folder, r)) for r in recording_ids(folder)]
+def extract_highd(folder: str | os.PathLike, progress: bool = False) -> pd.DataFrame:
+    """Cut-ins of every recording in a highD `data/` folder, as one parameter table (PARAM_NAMES + ids).
+
+    progress: a bar over the recordings on stderr, shown only when stderr is a terminal (tqdm's disable=None).
+    """
+    from tqdm.auto import tqdm
+
+    ids = recording_ids(folder)
+    bar = tqdm(ids, desc="highD recordings", unit="recording", leave=False, disable=None if progress else True)
+    tables = [extract_cutins(read_recording(folder, r)) for r in bar]
     out = pd.concat(tables, ignore_index=True)
     return out.astype({"recording_id": np.int64, "vehicle_id": np.int64, "ego_id": np.int64, "frame": np.int64,
                        "frame_t3": np.int64, "frame_t5": np.int64, "driving_direction": np.int64})  # fmt: skip

@@ -16,16 +16,44 @@ import pandas as pd
 from scenario_risk.errors import InputError
 
 
+def check_output_file(path: str | os.PathLike, what: str = "output") -> Path:
+    """Refuse, before any work, an output file that cannot be written: InputError naming the path and why.
+
+    Checks that the folder exists and is a folder, that this process may create files in it, and that the path
+    is not itself a folder. (Write permission is asked of the OS with os.access, which also holds for root.)
+    """
+    target = Path(path)
+    folder = target.parent
+    if not folder.exists():
+        raise InputError(f"{target}: folder {folder} does not exist (create it first)")
+    if not folder.is_dir():
+        raise InputError(f"{target}: {folder} is a file, not a folder")
+    if target.is_dir():
+        raise InputError(f"{target}: is a folder; the {what} must be a file name")
+    if not os.access(folder, os.W_OK | os.X_OK):
+        raise InputError(f"{target}: no permission to write in folder {folder}")
+    return target
+
+
+def normal_permissions(path: str | os.PathLike) -> None:
+    """Give a file made by mkstemp (mode 0600) the mode an ordinary new file gets: 0666 minus the umask."""
+    umask = os.umask(0)
+    os.umask(umask)
+    os.chmod(path, 0o666 & ~umask)
+
+
 @contextlib.contextmanager
 def atomic_path(path: str | os.PathLike) -> Iterator[Path]:
-    """Yield a temporary path next to `path`; on success it replaces `path`, on any exception it is removed."""
-    target = Path(path)
-    if not target.parent.exists():
-        raise InputError(f"{target}: folder {target.parent} does not exist")
+    """Yield a temporary path next to `path`; on success it replaces `path`, on any exception it is removed.
+
+    The file ends with ordinary permissions (0644 under the usual umask), not mkstemp's private 0600.
+    """
+    target = check_output_file(path)
     fd, tmp = tempfile.mkstemp(prefix=f".{target.name}.", suffix=".tmp", dir=target.parent)
     os.close(fd)
     try:
         yield Path(tmp)
+        normal_permissions(tmp)
         os.replace(tmp, target)
     except BaseException:
         with contextlib.suppress(FileNotFoundError):
