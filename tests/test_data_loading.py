@@ -114,3 +114,23 @@ def test_command_line_bad_input_exit_status_2_one_line(tmp_path, capsys):
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and "unknown table format" in err
     assert not out.exists() and list(tmp_path.iterdir()) == []
+
+
+def test_messages_show_plain_numbers_not_numpy_reprs(tmp_path):
+    p = _write(tmp_path, "ego_speed,cutin_speed,lateral_speed,distance\n25,-3,0.6,20\n")
+    with pytest.raises(InputError) as info:
+        load(p)
+    assert "got -3 " in str(info.value) and "np.float64" not in str(info.value)
+
+
+def test_a_semicolon_separated_csv_gets_a_delimiter_hint_and_every_missing_column(tmp_path):
+    p = _write(tmp_path, "ego_speed;cutin_speed;lateral_speed;distance\n25;27;0,6;20\n")
+    with pytest.raises(InputError) as info:
+        load(p)
+    message = str(info.value)
+    assert "missing columns ego_speed, cutin_speed, lateral_speed, distance" in message
+    assert "semicolons as the delimiter" in message and "\n" not in message
+    # a comma file that lacks only required columns names all of them, the optional one too
+    p = _write(tmp_path, "cutin_speed,other\n1,2\n", "two.csv")
+    with pytest.raises(InputError, match=r"missing columns ego_speed, lateral_speed, distance \(lateral_speed may"):
+        load(p)

@@ -62,6 +62,17 @@ def _read(path: Path) -> pd.DataFrame:
         raise InputError(f"{path}: cannot read as {suffix[1:]}: {str(exc).splitlines()[0]}") from None
 
 
+def _delimiter_hint(columns) -> str:
+    """A hint when the header looks split by another delimiter (';' as spreadsheets in many locales write, tab)."""
+    for delimiter, name in ((";", "semicolons"), ("\t", "tabs"), ("|", "'|'")):
+        if any(delimiter in str(c) for c in columns):
+            return (f". The header seems to use {name} as the delimiter: the file must be comma-separated"
+                    " (in pandas: pd.read_csv(path, sep=';').to_csv(new_path, index=False))"
+                    if delimiter == ";" else f". The header seems to use {name} as the delimiter: the file must be"
+                    " comma-separated")
+    return ""
+
+
 def _numeric_column(path: Path, name: str, column: pd.Series) -> np.ndarray:
     """The column as float64, or InputError at the first cell that is not a finite number."""
     if column.dtype == object or pd.api.types.is_string_dtype(column):
@@ -80,7 +91,7 @@ def _numeric_column(path: Path, name: str, column: pd.Series) -> np.ndarray:
     finite = np.isfinite(values)
     if not finite.all():
         r = int(np.flatnonzero(~finite)[0])
-        what = "is missing (NaN)" if np.isnan(values[r]) else f"must be finite, got {values[r]!r}"
+        what = "is missing (NaN)" if np.isnan(values[r]) else f"must be finite, got {float(values[r])}"
         raise InputError(f"{path}: row {r + 1}, column {name}: {what}")
     return values
 
@@ -95,6 +106,10 @@ def load(path: str | os.PathLike, *, valid_set: bool | None = None) -> pd.DataFr
             density estimation only) warn with OutsideValidSetWarning and keep the rows, so real data with
             measurement noise (a stopped car at -0.4 m/s) stay as recorded.
 
+    Warns:
+        RiskWarning (scenario_risk.assessor) for a valid but implausible table, such as speeds that look like
+        km/h (see scenario_risk.data.plausibility).
+
     Raises:
         InputError (a ValueError): file missing or unreadable, empty, a required column missing, a cell that is
             not a finite number, or a value outside the valid set; the message names file, row and column.
@@ -106,11 +121,14 @@ def load(path: str | os.PathLike, *, valid_set: bool | None = None) -> pd.DataFr
     if len(duplicated):
         raise InputError(f"{path}: column {duplicated[0]} appears more than once")
     required = [p for p in PARAM_NAMES if p not in OPTIONAL_PARAMS]
-    missing = [p for p in required if p not in df.columns]
-    if missing:
+    if any(p not in df.columns for p in required):
+        absent = [p for p in PARAM_NAMES if p not in df.columns]
+        optional = [p for p in absent if p in OPTIONAL_PARAMS]
         raise InputError(
-            f"{path}: missing column {', '.join(missing)} (a parameter table needs {', '.join(PARAM_NAMES)};"
-            f" found {', '.join(df.columns) or 'no columns'})"
+            f"{path}: missing column{'s' if len(absent) > 1 else ''} {', '.join(absent)}"
+            + (f" ({', '.join(optional)} may be left out for density estimation only)" if optional else "")
+            + f"; a parameter table needs {', '.join(PARAM_NAMES)}; found {', '.join(df.columns) or 'no columns'}"
+            + _delimiter_hint(df.columns)
         )
     if len(df) == 0:
         raise InputError(f"{path}: no data rows (only a header)")
@@ -125,13 +143,16 @@ def load(path: str | os.PathLike, *, valid_set: bool | None = None) -> pd.DataFr
         if bad.any():
             r = int(np.flatnonzero(bad)[0])
             message = (
-                f"{path}: row {r + 1}, column {p}: must be {rule} [{PARAM_UNITS[p]}], got {values[r]!r}"
+                f"{path}: row {r + 1}, column {p}: must be {rule} [{PARAM_UNITS[p]}], got {float(values[r]):g}"
                 f" ({int(bad.sum())} such row{'s' if bad.sum() > 1 else ''})"
             )
             if check:
                 raise InputError(message)
             if valid_set is None:
                 warnings.warn(message + "; kept (partial table)", OutsideValidSetWarning, stacklevel=2)
+    from scenario_risk.data.plausibility import warn_implausible
+
+    warn_implausible(out[params].to_numpy(), params, source=str(path))  # valid but unlikely in SI: RiskWarning
     extras = [c for c in df.columns if c not in params]
     for c in extras:
         col = df[c]
