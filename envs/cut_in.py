@@ -113,11 +113,18 @@ class CutInObservation(ObservationType):
 
 
 ACCEL_BOUND = 10.0
-"""Bound of the action space [m/s^2], about 1 g; an action outside it is still applied as given."""
+"""Bound of the action space Box(-10, 10) [m/s^2], about 1 g; an action outside it is clipped to it (as
+Gymnasium's continuous-control envs do), by this env and the vector env alike; a non-finite one is refused."""
+
+
+def clip_acceleration(accel):
+    """The ego acceleration [m/s^2] that is applied: clipped to [-ACCEL_BOUND, ACCEL_BOUND]."""
+    return np.clip(accel, -ACCEL_BOUND, ACCEL_BOUND)
 
 
 class EgoAcceleration(ActionType):
-    """Continuous ego acceleration [m/s^2], shape (1,), applied as given (the speed is floored at 0)."""
+    """Continuous ego acceleration [m/s^2], shape (1,), clipped to the action space [-10, 10] (the speed is
+    floored at 0); NaN or inf is refused with a ValueError."""
 
     def space(self) -> spaces.Space:
         return spaces.Box(-ACCEL_BOUND, ACCEL_BOUND, shape=(1,), dtype=np.float64)
@@ -130,7 +137,7 @@ class EgoAcceleration(ActionType):
         accel = np.asarray(action, dtype=np.float64).reshape(-1)
         if accel.shape != (1,) or not np.isfinite(accel[0]):
             raise ValueError(f"action must be one finite ego acceleration [m/s^2], got {action!r}")
-        self.controlled_vehicle.act({"steering": 0.0, "acceleration": float(accel[0])})
+        self.controlled_vehicle.act({"steering": 0.0, "acceleration": float(clip_acceleration(accel[0]))})
 
 
 class CutInEnv(AbstractEnv):

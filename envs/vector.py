@@ -1,6 +1,7 @@
 """A native Gymnasium vector env of the cut-in: n runs stepped at once by the compiled kernel.
 
-Same observations, actions and outcomes as `CutInEnv`, row by row. Finished runs stay frozen (no autoreset)
+Same observations, actions and outcomes as `CutInEnv`, row by row (actions outside Box(-10, 10) [m/s^2] clipped
+to it, as there). Finished runs stay frozen (no autoreset)
 until they are reset, with `options={"params": X}` for all of them or `options={"reset_mask": m, "params": X}`
 for some.
 """
@@ -12,7 +13,7 @@ from gymnasium import spaces
 from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
-from envs.cut_in import ACCEL_BOUND, RANDOM_PARAMS_HIGH, RANDOM_PARAMS_LOW
+from envs.cut_in import ACCEL_BOUND, RANDOM_PARAMS_HIGH, RANDOM_PARAMS_LOW, clip_acceleration
 from envs.kernel import COLLIDED, DONE, IMPACT, MIN_TTC, new_state, reset_batch, step_batch
 from envs.observation import OBS_DIM
 from envs.params import validate
@@ -80,9 +81,9 @@ class CutInVectorEnv(VectorEnv):
         actions = np.asarray(actions, dtype=np.float64).reshape(self.num_envs, -1)
         if actions.shape[1] != 1:
             raise ValueError(f"actions must have shape ({self.num_envs}, 1), got {np.shape(actions)}")
-        accel = np.ascontiguousarray(actions[:, 0])
-        if not np.isfinite(accel).all():
+        if not np.isfinite(actions).all():
             raise ValueError("actions must be finite ego accelerations [m/s^2]")
+        accel = np.ascontiguousarray(clip_acceleration(actions[:, 0]))  # to the action space, as the single env
         step_batch(self._state, accel, self.early_termination, self._obs, self._step_term, self._step_trunc)
         rewards = np.where(self._step_term & (self._state[:, COLLIDED] != 0.0), -1.0, 0.0)
         self._terminated |= self._step_term
