@@ -54,8 +54,11 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: list[str] | None = None) -> int:
-    args = build_parser().parse_args(argv)
+    args, extra = build_parser().parse_known_args(argv)
     prog = getattr(args, "_prog", "scenario-risk")
+    if extra:  # reported by the sub-command it was given to, in the one format
+        fail(prog, f"unrecognized arguments: {' '.join(extra)}")
+        return 2
     try:
         return int(args.func(args) or 0)
     except ValueError as exc:

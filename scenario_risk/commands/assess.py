@@ -41,6 +41,10 @@ def register(subparsers) -> None:
     p.add_argument("--n-is", type=whole_number(1), default=10_000, help="importance-sampling runs (default 10000)")
     p.add_argument("--bootstrap", type=whole_number(0), default=0, metavar="B",
                    help="refit the density on B bootstrap resamples of the data (data uncertainty; default 0)")
+    p.add_argument("--policy", metavar="MODULE:ATTRIBUTE", default=None,
+                   help="your own ego controller instead of the FSM: a batched policy (an object, or a class or "
+                        "zero-argument factory making one) with act(obs (n, 7)) -> (n, 1) accelerations [m/s^2] "
+                        "and optionally reset(n), e.g. mypolicy:IDM for a file mypolicy.py in the current folder")
     p.add_argument("--seed", type=int, default=0, help="seed of every draw (default 0)")
     p.add_argument("--out", type=Path, default=None,
                    help=f"folder for {RUNS_FILE} (every run), {SUMMARY_FILE} and {PLOT_FILE}")
@@ -57,6 +61,15 @@ def _check_out(out: Path | None) -> None:
     parent = out if out.exists() else next((a for a in out.absolute().parents if a.exists()), None)
     if parent is None or not os.access(parent, os.W_OK):
         raise InputError(f"--out {out}: cannot write there")
+
+
+def _policy(spec: str | None):
+    """The system under test: None for the built-in FSM (fused, fastest), else the loaded batched policy."""
+    if spec is None:
+        return None
+    from scenario_risk.policy import load_policy
+
+    return load_policy(spec)
 
 
 def _fitter(kind: str, seed: int):
@@ -78,6 +91,7 @@ def run(args: argparse.Namespace) -> int:
     except ValueError as exc:
         raise InputError(str(exc).replace("n_critical", "--n-critical").replace("n_mc", "--n-mc")) from None
     _check_out(args.out)
+    policy = _policy(args.policy)
     X = load_parameters(args.data, "assess")
     progress = not args.quiet
     say = (lambda msg: print(msg, file=sys.stderr)) if progress else (lambda msg: None)
@@ -88,7 +102,7 @@ def run(args: argparse.Namespace) -> int:
     density = fit(X)
     t_fit = time.perf_counter() - t0
 
-    assessor = Assessor(progress=progress)
+    assessor = Assessor(progress=progress, policy=policy)
     t0 = time.perf_counter()
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", RiskWarning)  # they are in the summary
@@ -109,7 +123,8 @@ def run(args: argparse.Namespace) -> int:
         "estimate_seconds": round(t_est, 3),
         "wide_kernel": args.wide_kernel,
     })
-    if args.data is None:
+    summary["policy"] = args.policy or "fsm"  # the system under test
+    if args.data is None and policy is None:  # the world's true P is the FSM's
         from scenario_risk.data import SyntheticWorld
 
         world = SyntheticWorld()

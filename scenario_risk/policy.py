@@ -1,0 +1,114 @@
+"""Your own controller for the ego: load a batched policy named `module:attribute` (the `--policy` option).
+
+A batched policy has `act(obs) -> actions`: obs (n, 7) float64 (envs.observation.OBS_FIELDS), actions (n, 1) ego
+accelerations [m/s^2] (clipped to [-10, 10] by the env), and optionally `reset(n)` before each batch of n runs.
+The attribute may be such an object, or a class or zero-argument factory that returns one.
+"""
+
+from __future__ import annotations
+
+import importlib
+import inspect
+import os
+import sys
+from typing import Any
+
+from scenario_risk.errors import InputError
+
+
+def load_policy(spec: str, *, check: bool = True) -> Any:
+    """The batched policy named by spec = "module:attribute" (module importable, or a path "dir/file.py:attr").
+
+    The current folder is searched first, as `python -m` does, so a file mypolicy.py beside you is found as
+    "mypolicy:IDM". check: call the policy once on one observation and check the shape of its answer.
+
+    Raises InputError naming what is wrong: the spec's form, a module that cannot be imported, a missing
+    attribute, a factory that fails or needs arguments, an object without act(obs), or actions of the wrong shape.
+
+    >>> load_policy("envs.fsm:FSM").__class__.__name__
+    'FSM'
+    """
+    if not isinstance(spec, str) or spec.count(":") != 1 or not all(spec.split(":")):
+        raise InputError(f"--policy {spec!r}: expected module:attribute, e.g. mypolicy:IDM or envs.fsm:FSM")
+    module_name, attr = spec.split(":")
+    module = _import(spec, module_name)
+    target = module
+    for part in attr.split("."):
+        if not hasattr(target, part):
+            public = sorted(n for n in vars(module) if not n.startswith("_"))
+            raise InputError(f"--policy {spec!r}: module {module.__name__} has no attribute {attr!r}"
+                             f" (it has: {', '.join(public[:12]) or 'nothing public'})")
+        target = getattr(target, part)
+    policy = _instantiate(spec, target)
+    if not callable(getattr(policy, "act", None)):
+        raise InputError(f"--policy {spec!r}: {type(policy).__name__} has no act(obs) method; a batched policy "
+                         "needs act(obs (n, 7)) -> (n, 1) accelerations [m/s^2] and optionally reset(n)")
+    if check:
+        check_policy(policy, spec)
+    return policy
+
+
+def _import(spec: str, module_name: str):
+    if module_name.endswith(".py") or os.sep in module_name:
+        path = os.path.abspath(module_name)
+        if not os.path.isfile(path):
+            raise InputError(f"--policy {spec!r}: no such file {module_name}")
+        folder, file = os.path.split(path)
+        sys.path.insert(0, folder)
+        module_name = os.path.splitext(file)[0]
+    elif "" not in sys.path and os.getcwd() not in sys.path:
+        sys.path.insert(0, os.getcwd())
+    try:
+        return importlib.import_module(module_name)
+    except ModuleNotFoundError as exc:
+        if exc.name and module_name.startswith(exc.name):
+            raise InputError(f"--policy {spec!r}: no module named {exc.name!r} (looked in the current folder and "
+                             "the installed packages)") from None
+        raise InputError(f"--policy {spec!r}: importing {module_name} failed: {exc}") from None
+    except Exception as exc:  # the user's module raised while being imported
+        raise InputError(f"--policy {spec!r}: importing {module_name} failed: "
+                         f"{type(exc).__name__}: {exc}") from None
+
+
+def _instantiate(spec: str, target: Any) -> Any:
+    if not (inspect.isclass(target) or (callable(target) and not hasattr(target, "act"))):
+        return target
+    try:
+        inspect.signature(target).bind()
+    except TypeError:
+        raise InputError(f"--policy {spec!r}: {getattr(target, '__name__', target)} needs arguments; name an object,"
+                         " a class or a factory that takes none") from None
+    except ValueError:
+        pass  # no signature to inspect (a builtin): just try
+    try:
+        return target()
+    except Exception as exc:
+        raise InputError(f"--policy {spec!r}: creating the policy failed: {type(exc).__name__}: {exc}") from None
+
+
+def check_policy(policy: Any, spec: str = "policy") -> None:
+    """Call reset(2) and act on two observations of the cut-in's first state; InputError unless (2, 1) finite."""
+    import numpy as np
+
+    import envs  # noqa: F401
+    from envs.vector import CutInVectorEnv
+
+    venv = CutInVectorEnv(num_envs=2)
+    obs, _ = venv.reset(options={"params": np.array([[30.0, 20.0, 0.8, 12.0], [25.0, 25.0, 1.0, 30.0]])})
+    try:
+        if hasattr(policy, "reset"):
+            policy.reset(2)
+        actions = policy.act(obs)
+    except Exception as exc:
+        raise InputError(f"--policy {spec!r}: act(obs) failed on observations of shape (2, 7): "
+                         f"{type(exc).__name__}: {exc}") from None
+    shape = np.shape(actions)
+    if shape not in ((2, 1), (2,)):
+        raise InputError(f"--policy {spec!r}: act(obs (2, 7)) returned shape {shape}; expected (2, 1) "
+                         "accelerations [m/s^2]")
+    try:
+        finite = bool(np.isfinite(np.asarray(actions, dtype=float)).all())
+    except (TypeError, ValueError):
+        finite = False
+    if not finite:
+        raise InputError(f"--policy {spec!r}: act(obs) returned non-finite or non-numeric accelerations")

@@ -1,0 +1,120 @@
+"""`--policy module:attribute`: load_policy's errors, and a user's IDM file driving `scenario-risk assess`."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+import textwrap
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from scenario_risk.errors import InputError
+from scenario_risk.policy import load_policy
+
+ROOT = Path(__file__).resolve().parents[1]
+SMALL = ["--n-mc", "2000", "--n-critical", "50", "--n-is", "2000", "--quiet", "--json"]
+
+IDM_FILE = textwrap.dedent('''
+    import numpy as np
+
+    class IDM:
+        """Intelligent Driver Model on the cut-in observation; a batched policy."""
+        def __init__(self, v0=33.0, T=1.5, s0=2.0, a=1.5, b=3.0):
+            self.v0, self.T, self.s0, self.a, self.b = v0, T, s0, a, b
+
+        def act(self, obs):
+            gap, lateral_gap, dx, v, v_other = obs[:, 0], obs[:, 1], obs[:, 2], obs[:, 3], obs[:, 4]
+            ahead = (dx > 0) & (lateral_gap < 1.0)
+            s_star = self.s0 + np.maximum(0.0, v * self.T + v * (v - v_other) / (2 * np.sqrt(self.a * self.b)))
+            interaction = np.where(ahead, (s_star / np.maximum(gap, 0.1)) ** 2, 0.0)
+            return (self.a * (1 - (v / self.v0) ** 4 - interaction))[:, None]
+
+    idm = IDM()
+
+    def make_idm():
+        return IDM(v0=30.0)
+
+    def needs_args(v0):
+        return IDM(v0)
+
+    class NoAct:
+        pass
+
+    class WrongShape:
+        def act(self, obs):
+            return np.zeros((obs.shape[0], 3))
+    ''')
+
+
+@pytest.fixture()
+def policy_dir(tmp_path, monkeypatch):
+    (tmp_path / "mypolicy.py").write_text(IDM_FILE)
+    monkeypatch.chdir(tmp_path)
+    monkeypatch.syspath_prepend(str(tmp_path))
+    yield tmp_path
+    sys.modules.pop("mypolicy", None)
+
+
+def test_object_class_and_factory_all_load(policy_dir):
+    from envs.fsm import FSM
+
+    assert type(load_policy("mypolicy:IDM")).__name__ == "IDM"
+    assert load_policy("mypolicy:idm") is sys.modules["mypolicy"].idm
+    assert load_policy("mypolicy:make_idm").v0 == 30.0
+    assert isinstance(load_policy("envs.fsm:FSM"), FSM)
+    assert type(load_policy(str(policy_dir / "mypolicy.py") + ":IDM")).__name__ == "IDM"
+
+
+@pytest.mark.parametrize("spec, needle", [
+    ("mypolicy", "expected module:attribute"),
+    ("mypolicy:IDM:x", "expected module:attribute"),
+    ("no_such_module_xyz:IDM", "no module named 'no_such_module_xyz'"),
+    ("mypolicy:Nope", "has no attribute 'Nope'"),
+    ("mypolicy:NoAct", "has no act(obs) method"),
+    ("mypolicy:needs_args", "needs arguments"),
+    ("mypolicy:WrongShape", "returned shape (2, 3)"),
+    ("numpy:pi", "has no act(obs) method"),
+])  # fmt: skip
+def test_each_mistake_gets_its_own_message(policy_dir, spec, needle):
+    with pytest.raises(InputError) as info:
+        load_policy(spec)
+    assert needle in str(info.value) and "\n" not in str(info.value)
+
+
+def _assess(args, cwd):
+    env = {"PYTHONPATH": str(ROOT), "PATH": "/usr/bin:/bin"}
+    return subprocess.run([sys.executable, "-m", "scenario_risk", "assess", *SMALL, *args], capture_output=True,
+                          text=True, cwd=cwd, env=env)
+
+
+def test_assess_with_a_users_idm_file_equals_the_python_api(policy_dir):
+    proc = _assess(["--policy", "mypolicy:IDM"], policy_dir)
+    assert proc.returncode == 0, proc.stderr
+    cli = json.loads(proc.stdout)
+    assert cli["policy"] == "mypolicy:IDM" and "true_probability" not in cli  # the world's true P is the FSM's
+
+    from scenario_risk import KDE, Assessor
+    from scenario_risk.data import bundled
+
+    IDM = load_policy("mypolicy:IDM").__class__
+    est = Assessor(policy=IDM()).estimate(KDE().fit(bundled().to_numpy()), n_mc=2000, n_critical=50, n_is=2000,
+                                          seed=0)
+    assert cli["probability"] == est.probability and cli["collisions_is"] == est.collisions_is
+
+
+def test_the_fsm_named_as_a_policy_gives_the_default_estimate_exactly(tmp_path):
+    named = _assess(["--policy", "envs.fsm:FSM"], tmp_path)
+    default = _assess([], tmp_path)
+    assert named.returncode == 0 and default.returncode == 0, named.stderr + default.stderr
+    a, b = json.loads(named.stdout), json.loads(default.stdout)
+    assert a["probability"] == b["probability"] and a["std_error"] == b["std_error"]
+
+
+def test_bad_policy_on_the_command_line_is_one_line_exit_2(policy_dir):
+    proc = _assess(["--policy", "mypolicy:Nope"], policy_dir)
+    lines = proc.stderr.strip().splitlines()
+    assert proc.returncode == 2 and len(lines) == 1 and lines[0].startswith("scenario-risk assess: error: --policy")
+    assert proc.stdout == ""
