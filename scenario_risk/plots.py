@@ -11,8 +11,14 @@ import pandas as pd
 # against the gap, and the lateral speed against the ego speed.
 CUT_IN_PLANES = (("distance", "closing_speed"), ("lateral_speed", "ego_speed"))
 
-
-_SPEEDS = ("ego_speed", "cutin_speed", "lateral_speed", "closing_speed")
+LABELS: dict[str, str] = {
+    "distance": "initial gap: cut-in's rear to ego's front [m]",
+    "closing_speed": "closing speed = ego speed - cut-in speed [m/s]\n(> 0: the ego is faster)",
+    "lateral_speed": "lateral speed of the cut-in vehicle [m/s]",
+    "ego_speed": "initial ego speed [m/s]",
+    "cutin_speed": "speed of the cut-in vehicle [m/s]",
+}
+"""Axis names a reader understands without the code, with units; derived quantities explained."""
 
 
 def _planes(runs: pd.DataFrame, planes: Sequence[tuple[str, str]] | None) -> list[tuple[str, str]]:
@@ -20,43 +26,103 @@ def _planes(runs: pd.DataFrame, planes: Sequence[tuple[str, str]] | None) -> lis
         return [tuple(p) for p in planes]
     if all(c in runs for p in CUT_IN_PLANES for c in p):
         return [tuple(p) for p in CUT_IN_PLANES]
-    params = [c for c in runs.columns if isinstance(c, str) and c.startswith("x") and c[1:].isdigit()]
+    params = _param_columns(runs)
     if len(params) < 2:
         raise ValueError("runs have fewer than two parameter columns to plot")
     return [(params[0], params[1])] + ([(params[2], params[3])] if len(params) >= 4 else [])
 
 
-def plot_assessment(runs: pd.DataFrame, planes: Sequence[tuple[str, str]] | None = None, title: str = ""):
+def _param_columns(runs: pd.DataFrame) -> list[str]:
+    """The parameter columns of a runs table: those between `stage` and the first outcome column."""
+    cols = list(runs.columns)
+    start = cols.index("stage") + 1 if "stage" in cols else 0
+    end = cols.index("collision") if "collision" in cols else len(cols)
+    return [c for c in cols[start:end] if c not in ("closing_speed",)]
+
+
+def weight_cap(est) -> float | None:
+    """The largest importance weight the final stage's density allows, read from the estimate, or None.
+
+    A defensive mixture q = ... + a_p p bounds every weight p_V / q_V by (Z_q / Z_p) / a_p. The share a_p is found
+    as the weight of the mixture component whose log-density equals the runs' log p, and Z_q / Z_p from the runs'
+    own weights (w q / p is that constant on every IS run). None where the density has no such component.
+    """
+    from scenario_risk.sampling import Mixture
+
+    q = getattr(est, "importance_density", None)
+    runs = getattr(est, "runs", None)
+    if not isinstance(q, Mixture) or runs is None or "stage" not in runs:
+        return None
+    is_ = runs[runs["stage"] == "is"]
+    if is_.empty or not {"log_p", "log_q", "weight"} <= set(is_.columns):
+        return None
+    X = is_[_param_columns(runs)].to_numpy(dtype=float)[:16]
+    log_p = is_["log_p"].to_numpy(dtype=float)[:16]
+    share = None
+    for component, a in zip(q.components, q.weights):
+        try:
+            lp = np.asarray(component.log_prob(X), dtype=float)
+        except Exception:  # a component that cannot evaluate these columns is not p
+            continue
+        if lp.shape == log_p.shape and np.allclose(lp, log_p, rtol=1e-12, atol=1e-12):
+            share = float(a)
+    if not share:
+        return None
+    positive = is_["weight"].to_numpy(dtype=float) > 0
+    if not positive.any():
+        return None
+    row = is_[positive].iloc[0]
+    z_ratio = float(row["weight"]) * float(np.exp(row["log_q"] - row["log_p"]))
+    return z_ratio / share
+
+
+def plot_assessment(runs: pd.DataFrame, planes: Sequence[tuple[str, str]] | None = None, title: str = "",
+                    weight_cap: float | None = None):
     """Figure: crude-MC and IS runs in two parameter planes (collisions marked) and the importance weights.
 
-    runs: `RiskEstimate.runs` (stage, parameters, collision, min_ttc, weight, ...). Returns a matplotlib Figure
-    (Agg canvas; save it with fig.savefig).
+    runs: `RiskEstimate.runs` (stage, parameters, collision, min_ttc, weight, ...). weight_cap: the bound on the
+    weights (see `weight_cap`), drawn on the histogram when given. The crude-MC collisions are drawn last and
+    largest, so that the many importance-sampling collisions never hide them; the legend sits below the panels.
+    Returns a matplotlib Figure (Agg canvas; save it with fig.savefig).
     """
     from matplotlib.figure import Figure
+    from matplotlib.lines import Line2D
 
     if "ego_speed" in runs and "cutin_speed" in runs and "closing_speed" not in runs:
         runs = runs.assign(closing_speed=runs["ego_speed"] - runs["cutin_speed"])
     planes = _planes(runs, planes)
-    fig = Figure(figsize=(5.2 * (len(planes) + 1), 4.6), layout="constrained")
+    fig = Figure(figsize=(5.4 * (len(planes) + 1), 5.6), layout="constrained")
     axes = fig.subplots(1, len(planes) + 1)
     mc = runs[runs["stage"] == "mc"]
     ad = runs[~runs["stage"].isin(["mc", "is"])]
     is_ = runs[runs["stage"] == "is"]
+    hits = {name: frame[frame["collision"]] for name, frame in (("mc", mc), ("ad", ad), ("is", is_))}
     for ax, (xc, yc) in zip(axes, planes):
-        ax.scatter(mc[xc], mc[yc], s=2, c="0.7", alpha=0.5, lw=0, label=f"crude MC ({len(mc)})", rasterized=True)
+        ax.scatter(mc[xc], mc[yc], s=2, c="0.65", alpha=0.5, lw=0, rasterized=True, zorder=1)
         if len(ad):
-            ax.scatter(ad[xc], ad[yc], s=2, c="tab:green", alpha=0.3, lw=0, label=f"adaptation ({len(ad)})",
-                       rasterized=True)
-        ax.scatter(is_[xc], is_[yc], s=2, c="tab:blue", alpha=0.35, lw=0, label=f"IS ({len(is_)})", rasterized=True)
-        for frame, color, name, alpha in ((is_, "tab:red", "IS", 0.3), (ad, "tab:orange", "adaptation", 0.6),
-                                          (mc, "k", "MC", 1.0)):
-            hit = frame[frame["collision"]]
-            if len(hit):
-                ax.scatter(hit[xc], hit[yc], s=10, marker="x", c=color, lw=0.7, alpha=alpha,
-                           label=f"{name} collisions ({len(hit)})", rasterized=True)
-        ax.set_xlabel(xc + (" [m]" if xc == "distance" else " [m/s]" if xc in _SPEEDS else ""))
-        ax.set_ylabel(yc + (" [m]" if yc == "distance" else " [m/s]" if yc in _SPEEDS else ""))
-        ax.legend(loc="best", fontsize=7, markerscale=2)
+            ax.scatter(ad[xc], ad[yc], s=2, c="tab:green", alpha=0.3, lw=0, rasterized=True, zorder=1)
+        ax.scatter(is_[xc], is_[yc], s=2, c="tab:blue", alpha=0.3, lw=0, rasterized=True, zorder=1)
+        ax.scatter(hits["is"][xc], hits["is"][yc], s=6, marker="x", c="tab:red", lw=0.5, alpha=0.25, rasterized=True,
+                   zorder=2)
+        if len(hits["ad"]):
+            ax.scatter(hits["ad"][xc], hits["ad"][yc], s=6, marker="x", c="tab:orange", lw=0.5, alpha=0.5,
+                       rasterized=True, zorder=3)
+        ax.scatter(hits["mc"][xc], hits["mc"][yc], s=34, marker="D", c="k", edgecolors="white", lw=0.8, zorder=5)
+        ax.set_xlabel(LABELS.get(xc, xc))
+        ax.set_ylabel(LABELS.get(yc, yc))
+        ax.grid(alpha=0.25, lw=0.5)
+    handles = [
+        Line2D([], [], ls="", marker="o", ms=4, color="0.65", label=f"crude MC runs, drawn from the exposure ({len(mc)})"),
+        Line2D([], [], ls="", marker="o", ms=4, color="tab:blue", label=f"importance-sampling runs ({len(is_)})"),
+        Line2D([], [], ls="", marker="D", ms=6, color="k", mec="white", label=f"crude MC collisions ({len(hits['mc'])})"),
+        Line2D([], [], ls="", marker="x", ms=6, color="tab:red", label=f"importance-sampling collisions ({len(hits['is'])})"),
+    ]
+    if len(ad):
+        handles.insert(1, Line2D([], [], ls="", marker="o", ms=4, color="tab:green",
+                                 label=f"adaptation runs, shaping the importance density ({len(ad)})"))
+        handles.append(Line2D([], [], ls="", marker="x", ms=6, color="tab:orange",
+                              label=f"adaptation collisions ({len(hits['ad'])})"))
+    fig.legend(handles=handles, loc="outside lower center", ncol=3, fontsize=8, frameon=False)
     ax = axes[-1]
     w = is_.loc[is_["collision"], "weight"].to_numpy()
     w = w[w > 0]
@@ -65,12 +131,33 @@ def plot_assessment(runs: pd.DataFrame, planes: Sequence[tuple[str, str]] | None
         ax.hist(logw, bins=min(60, max(10, w.size // 20)), color="tab:red", alpha=0.8)
         share = np.sort(w)[::-1].cumsum() / w.sum()
         top = int(np.searchsorted(share, 0.5)) + 1
-        ax.set_title(f"IS weights of the {w.size} collisions\n{top} largest carry half the estimate", fontsize=9)
-        ax.set_xlabel("log10 weight p/q")
-        ax.set_ylabel("runs")
+        ax.set_title(f"weights of the {w.size} importance-sampling collisions:\nthe {top} largest carry half of P",
+                     fontsize=9)
+        ax.set_xlabel("log10 importance weight p / q\n(a run with weight w counts as w crude-MC runs)")
+        ax.set_ylabel("collisions")
+        if weight_cap is not None and np.isfinite(weight_cap) and weight_cap > 0:
+            cap = np.log10(weight_cap)
+            ax.axvline(cap, color="k", ls="--", lw=1)
+            ax.annotate(f"weight cap {weight_cap:.3g}:\nthe defensive share\nof p in q bounds p / q", (cap, 0.6),
+                        xycoords=("data", "axes fraction"), ha="right", va="top", fontsize=8, xytext=(-4, 0),
+                        textcoords="offset points")
     else:
-        ax.text(0.5, 0.5, "no collision in the IS stage", ha="center", va="center", transform=ax.transAxes)
+        ax.text(0.5, 0.5, "no collision in the importance-sampling stage", ha="center", va="center",
+                transform=ax.transAxes)
         ax.set_axis_off()
     if title:
         fig.suptitle(title, fontsize=10)
     return fig
+
+
+def assessment_title(est, density: str, true_probability: float | None = None, policy: str | None = None) -> str:
+    """Two lines: P per cut-in with its 95 % interval and whether it is reliable; what produced it, and the true P
+    when known."""
+    lo, hi = est.ci
+    verdict = "interval reliable" if est.reliable else "interval NOT reliable (see the warnings)"
+    first = (f"P(collision) per cut-in = {est.probability:.3g}, 95 % interval [{lo:.3g}, {hi:.3g}]; {verdict}")
+    second = (f"system under test: {policy or 'FSM'}; exposure density: {density}; method {est.method}; "
+              f"{est.n_simulations} simulations")
+    if true_probability is not None:
+        second += f"; the synthetic world's true P: {true_probability:.3g} (P above is under the fitted density)"
+    return first + "\n" + second

@@ -166,7 +166,7 @@ def _text(est, summary: dict, args) -> str:
 
 def _write(out: Path, est, summary: dict, args) -> None:
     """Build every file in a temporary folder next to out, then move them in: nothing half-written is left."""
-    from scenario_risk.plots import plot_assessment
+    from scenario_risk.plots import assessment_title, plot_assessment, weight_cap
 
     out = out.absolute()
     out.parent.mkdir(parents=True, exist_ok=True)
@@ -174,9 +174,9 @@ def _write(out: Path, est, summary: dict, args) -> None:
     try:
         runs = est.runs.copy()
         runs.to_parquet(tmp / RUNS_FILE, index=False)
-        title = (f"{args.density}, {est.method}: P = {est.probability:.3g} "
-                 f"[{est.ci[0]:.3g}, {est.ci[1]:.3g}] (95 %)")
-        fig = plot_assessment(runs, title=title)
+        title = assessment_title(est, args.density.upper() if args.density == "kde" else "normalizing flow",
+                                 summary.get("true_probability"), getattr(args, "policy", None))
+        fig = plot_assessment(runs, title=title, weight_cap=weight_cap(est))
         fig.savefig(tmp / PLOT_FILE, dpi=110)
         (tmp / SUMMARY_FILE).write_text(json.dumps(summary, indent=2, allow_nan=False, default=_json_default) + "\n",
                                         encoding="utf-8")
