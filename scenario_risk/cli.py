@@ -53,6 +53,11 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def _simulates(args: argparse.Namespace) -> bool:
+    """Whether the command runs the simulation kernels (and so may compile them first)."""
+    return args.command in ("assess", "study", "simulate") or getattr(args, "data_command", None) == "true-risk"
+
+
 def main(argv: list[str] | None = None) -> int:
     args, extra = build_parser().parse_known_args(argv)
     prog = getattr(args, "_prog", "scenario-risk")
@@ -60,6 +65,10 @@ def main(argv: list[str] | None = None) -> int:
         fail(prog, f"unrecognized arguments: {' '.join(extra)}")
         return 2
     try:
+        if _simulates(args):
+            from envs.compile_notice import notify_compile
+
+            notify_compile(quiet=getattr(args, "quiet", False))  # once, on a terminal, if the kernels must compile
         return int(args.func(args) or 0)
     except ValueError as exc:
         fail(prog, str(exc))
