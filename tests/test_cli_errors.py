@@ -1,0 +1,113 @@
+"""Every user-caused failure of the command line: one line `scenario-risk <command>: error: ...`, exit 2, nothing
+written, no traceback."""
+
+from __future__ import annotations
+
+import contextlib
+import io
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from scenario_risk import cli
+
+
+def run(argv):
+    err = io.StringIO()
+    with contextlib.redirect_stderr(err), contextlib.redirect_stdout(io.StringIO()):
+        try:
+            rc = cli.main(argv)
+        except SystemExit as exc:
+            rc = exc.code
+    return rc, err.getvalue().strip().splitlines()
+
+
+@pytest.mark.parametrize("argv, prog", [
+    (["assess", "--n-mc", "0"], "scenario-risk assess"),          # argparse type error
+    (["assess", "--data", "/no/such.csv"], "scenario-risk assess"),  # InputError from the command
+    (["assess", "--frobnicate"], "scenario-risk assess"),          # unknown option
+    (["simulate", "30", "20", "0", "12"], "scenario-risk simulate"),
+    (["data", "synthetic", "--n", "5", "--seed", "0"], "scenario-risk data synthetic"),
+    (["data", "synthetic", "--n", "5", "--seed", "0", "--out", "/no/such/dir/x.csv"], "scenario-risk data synthetic"),
+    (["extract-highd", "/no/such/dir", "--out", "x.csv"], "scenario-risk extract-highd"),
+    (["export", "--from", "/no/such.parquet", "--out", "x"], "scenario-risk export"),
+    (["frobnicate"], "scenario-risk"),
+])  # fmt: skip
+def test_one_prefix_for_every_command(argv, prog):
+    rc, lines = run(argv)
+    assert rc == 2 and len(lines) == 1 and lines[0].startswith(f"{prog}: error: "), lines
+
+
+def test_an_os_error_from_a_command_is_one_line(monkeypatch, tmp_path):
+    from scenario_risk.commands import simulate
+
+    def boom(args):
+        raise PermissionError(13, "Permission denied", str(tmp_path / "x.png"))
+
+    monkeypatch.setattr(simulate, "run", boom)
+    rc, lines = run(["simulate", "30", "20", "0.8", "12"])
+    assert rc == 2 and lines == [f"scenario-risk simulate: error: {tmp_path / 'x.png'}: permission denied"]
+
+
+def _outputs(tmp_path: Path) -> list[tuple[list[str], str]]:
+    (tmp_path / "afile").write_text("x")
+    (tmp_path / "dir.csv").mkdir()
+    return [
+        (["--out", str(tmp_path / "missing" / "t.csv")], "does not exist"),
+        (["--out", str(tmp_path / "afile" / "t.csv")], "is a file, not a folder"),
+        (["--out", str(tmp_path / "dir.csv")], "is a folder"),
+    ]
+
+
+def test_data_commands_refuse_unwritable_outputs_before_any_work(tmp_path, monkeypatch):
+    for out, needle in _outputs(tmp_path):
+        for command in (["data", "synthetic", "--n", "5", "--seed", "0"], ["data", "true-risk", "--n-runs", "10"]):
+            rc, lines = run([*command, *out])
+            assert rc == 2 and len(lines) == 1 and needle in lines[0], (command, out, lines)
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["afile", "dir.csv"]
+    # a folder the OS says this process may not write in (root writes anywhere, so ask os.access)
+    from scenario_risk.data import writing
+
+    real = os.access
+    monkeypatch.setattr(writing.os, "access", lambda p, m: False if Path(p) == tmp_path else real(p, m))
+    rc, lines = run(["data", "synthetic", "--n", "5", "--seed", "0", "--out", str(tmp_path / "t.csv")])
+    assert rc == 2 and "no permission to write in folder" in lines[0]
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["afile", "dir.csv"]
+
+
+@pytest.mark.skipif(os.geteuid() == 0, reason="root writes into read-only folders; os.access is checked above")
+def test_a_read_only_folder_is_refused(tmp_path):
+    folder = tmp_path / "ro"
+    folder.mkdir()
+    folder.chmod(0o555)
+    try:
+        rc, lines = run(["data", "synthetic", "--n", "5", "--seed", "0", "--out", str(folder / "t.csv")])
+        assert rc == 2 and "no permission" in lines[0] and list(folder.iterdir()) == []
+    finally:
+        folder.chmod(0o755)
+
+
+def test_extract_highd_refuses_unwritable_outputs_before_reading(tmp_path):
+    for out, needle in _outputs(tmp_path):
+        rc, lines = run(["extract-highd", str(tmp_path), *out])
+        assert rc == 2 and len(lines) == 1 and needle in lines[0], (out, lines)
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["afile", "dir.csv"]
+
+
+def test_written_tables_have_ordinary_permissions(tmp_path):
+    umask = os.umask(0o022)
+    try:
+        rc, _ = run(["data", "synthetic", "--n", "5", "--seed", "0", "--out", str(tmp_path / "t.csv")])
+    finally:
+        os.umask(umask)
+    assert rc == 0 and (tmp_path / "t.csv").stat().st_mode & 0o777 == 0o644
+
+
+def test_no_traceback_as_a_user_runs_it(tmp_path):
+    (tmp_path / "afile").write_text("x")
+    proc = subprocess.run([sys.executable, "-m", "scenario_risk", "data", "synthetic", "--n", "5", "--seed", "0",
+                           "--out", str(tmp_path / "afile" / "t.csv")], capture_output=True, text=True)
+    assert proc.returncode == 2 and "Traceback" not in proc.stderr and len(proc.stderr.strip().splitlines()) == 1
