@@ -138,9 +138,8 @@ def plot_assessment(runs: pd.DataFrame, planes: Sequence[tuple[str, str]] | None
         if weight_cap is not None and np.isfinite(weight_cap) and weight_cap > 0:
             cap = np.log10(weight_cap)
             ax.axvline(cap, color="k", ls="--", lw=1)
-            ax.annotate(f"weight cap {weight_cap:.3g}:\nthe defensive share\nof p in q bounds p / q", (cap, 0.6),
-                        xycoords=("data", "axes fraction"), ha="right", va="top", fontsize=8, xytext=(-4, 0),
-                        textcoords="offset points")
+            ax.text(0.02, 0.97, f"dashed line: the weight cap {weight_cap:.3g}\n(the defensive share of p in q\n"
+                    "bounds every weight p / q)", transform=ax.transAxes, ha="left", va="top", fontsize=8)
     else:
         ax.text(0.5, 0.5, "no collision in the importance-sampling stage", ha="center", va="center",
                 transform=ax.transAxes)
