@@ -118,3 +118,16 @@ def test_bad_policy_on_the_command_line_is_one_line_exit_2(policy_dir):
     lines = proc.stderr.strip().splitlines()
     assert proc.returncode == 2 and len(lines) == 1 and lines[0].startswith("scenario-risk assess: error: --policy")
     assert proc.stdout == ""
+
+
+def test_the_readme_idm_example_runs_as_written(tmp_path):
+    import re
+
+    text = (ROOT / "README.md").read_text(encoding="utf-8")
+    block = re.search(r"```python\n# mypolicy.py\n(.*?)```", text, re.S)
+    assert block, "README lost its mypolicy.py example"
+    (tmp_path / "mypolicy.py").write_text(block.group(1))
+    proc = _assess(["--policy", "mypolicy:IDM"], tmp_path)
+    assert proc.returncode == 0, proc.stderr
+    summary = json.loads(proc.stdout)
+    assert summary["policy"] == "mypolicy:IDM" and 0 < summary["probability"] < 1
