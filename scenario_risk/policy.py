@@ -49,25 +49,26 @@ def load_policy(spec: str, *, check: bool = True) -> Any:
 
 
 def _import(spec: str, module_name: str):
+    folder = os.getcwd()
     if module_name.endswith(".py") or os.sep in module_name:
         path = os.path.abspath(module_name)
         if not os.path.isfile(path):
             raise InputError(f"--policy {spec!r}: no such file {module_name}")
         folder, file = os.path.split(path)
-        sys.path.insert(0, folder)
         module_name = os.path.splitext(file)[0]
-    elif "" not in sys.path and os.getcwd() not in sys.path:
-        sys.path.insert(0, os.getcwd())
+    sys.path.insert(0, folder)  # for the import only: the user's folder first, as `python -m` does
     try:
         return importlib.import_module(module_name)
     except ModuleNotFoundError as exc:
         if exc.name and module_name.startswith(exc.name):
-            raise InputError(f"--policy {spec!r}: no module named {exc.name!r} (looked in the current folder and "
-                             "the installed packages)") from None
+            raise InputError(f"--policy {spec!r}: no module named {exc.name!r} (looked in {folder} and the "
+                             "installed packages)") from None
         raise InputError(f"--policy {spec!r}: importing {module_name} failed: {exc}") from None
     except Exception as exc:  # the user's module raised while being imported
         raise InputError(f"--policy {spec!r}: importing {module_name} failed: "
                          f"{type(exc).__name__}: {exc}") from None
+    finally:
+        sys.path.remove(folder)
 
 
 def _instantiate(spec: str, target: Any) -> Any:

@@ -84,14 +84,33 @@ def test_each_mistake_gets_its_own_message(policy_dir, spec, needle):
     assert needle in str(info.value) and "\n" not in str(info.value)
 
 
-def _assess(args, cwd):
-    env = {"PYTHONPATH": str(ROOT), "PATH": "/usr/bin:/bin"}
-    return subprocess.run([sys.executable, "-m", "scenario_risk", "assess", *SMALL, *args], capture_output=True,
-                          text=True, cwd=cwd, env=env)
+def _assess(args, cwd, subprocess_run=False):
+    """`scenario-risk assess` in folder cwd: as a user runs it (subprocess_run) or in this process (quicker)."""
+    if subprocess_run:
+        env = {"PYTHONPATH": str(ROOT), "PATH": "/usr/bin:/bin"}
+        return subprocess.run([sys.executable, "-m", "scenario_risk", "assess", *SMALL, *args], capture_output=True,
+                              text=True, cwd=cwd, env=env)
+    import contextlib
+    import io
+    import os
+    import types
+
+    from scenario_risk.cli import main
+
+    out, err, here = io.StringIO(), io.StringIO(), os.getcwd()
+    sys.modules.pop("mypolicy", None)
+    os.chdir(cwd)
+    try:
+        with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
+            rc = main(["assess", *SMALL, *args])
+    finally:
+        os.chdir(here)
+        sys.modules.pop("mypolicy", None)
+    return types.SimpleNamespace(returncode=rc, stdout=out.getvalue(), stderr=err.getvalue())
 
 
 def test_assess_with_a_users_idm_file_equals_the_python_api(policy_dir):
-    proc = _assess(["--policy", "mypolicy:IDM"], policy_dir)
+    proc = _assess(["--policy", "mypolicy:IDM"], policy_dir, subprocess_run=True)  # as a user runs it
     assert proc.returncode == 0, proc.stderr
     cli = json.loads(proc.stdout)
     assert cli["policy"] == "mypolicy:IDM" and "true_probability" not in cli  # the world's true P is the FSM's
@@ -114,7 +133,7 @@ def test_the_fsm_named_as_a_policy_gives_the_default_estimate_exactly(tmp_path):
 
 
 def test_bad_policy_on_the_command_line_is_one_line_exit_2(policy_dir):
-    proc = _assess(["--policy", "mypolicy:Nope"], policy_dir)
+    proc = _assess(["--policy", "mypolicy:Nope"], policy_dir, subprocess_run=True)
     lines = proc.stderr.strip().splitlines()
     assert proc.returncode == 2 and len(lines) == 1 and lines[0].startswith("scenario-risk assess: error: --policy")
     assert proc.stdout == ""
