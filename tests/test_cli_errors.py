@@ -34,6 +34,8 @@ def run(argv):
     (["data", "synthetic", "--n", "5", "--seed", "0", "--out", "/no/such/dir/x.csv"], "scenario-risk data synthetic"),
     (["extract-highd", "/no/such/dir", "--out", "x.csv"], "scenario-risk extract-highd"),
     (["export", "--from", "/no/such.parquet", "--out", "x"], "scenario-risk export"),
+    (["data", "synthetic", "--n", "5", "--seed", "-1", "--out", "x.csv"], "scenario-risk data synthetic"),
+    (["assess", "--seed", "-1"], "scenario-risk assess"),
     (["frobnicate"], "scenario-risk"),
 ])  # fmt: skip
 def test_one_prefix_for_every_command(argv, prog):

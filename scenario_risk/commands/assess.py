@@ -45,7 +45,7 @@ def register(subparsers) -> None:
                    help="your own ego controller instead of the FSM: a batched policy (an object, or a class or "
                         "zero-argument factory making one) with act(obs (n, 7)) -> (n, 1) accelerations [m/s^2] "
                         "and optionally reset(n), e.g. mypolicy:IDM for a file mypolicy.py in the current folder")
-    p.add_argument("--seed", type=int, default=0, help="seed of every draw (default 0)")
+    p.add_argument("--seed", type=whole_number(0), default=0, help="seed of every draw (default 0)")
     p.add_argument("--out", type=Path, default=None,
                    help=f"folder for {RUNS_FILE} (every run), {SUMMARY_FILE} and {PLOT_FILE}")
     p.add_argument("--json", action="store_true", help="print the summary as one JSON object")

@@ -18,7 +18,7 @@ def register(subparsers) -> None:
 
     syn = sub.add_parser("synthetic", help="write n exact draws of the synthetic world as a parameter table")
     syn.add_argument("--n", type=whole_number(1), required=True, help="number of cut-ins")
-    syn.add_argument("--seed", type=int, required=True, help="seed of the draws (the bundled set: 2916)")
+    syn.add_argument("--seed", type=whole_number(0), required=True, help="seed of the draws (the bundled set: 2916)")
     syn.add_argument("--out", type=Path, required=True, help="output table, .csv or .parquet")
     syn.set_defaults(func=run_synthetic)
 
@@ -26,7 +26,7 @@ def register(subparsers) -> None:
         "true-risk", help="crude Monte Carlo of the world's true FSM collision probability (and its entropy)"
     )
     risk.add_argument("--n-runs", type=whole_number(1), default=10_000_000, help="simulated runs (default 1e7)")
-    risk.add_argument("--seed", type=int, default=1, help="seed of the draws (default 1)")
+    risk.add_argument("--seed", type=whole_number(0), default=1, help="seed of the draws (default 1)")
     risk.add_argument("--chunk", type=whole_number(1), default=1_000_000, help="runs per batch (memory bound)")
     risk.add_argument("--out", type=Path, default=None, help="write the metadata JSON there (the bundled one: "
                       "scenario_risk/data/bundled/cutins.json); default: print it")  # fmt: skip
