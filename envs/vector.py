@@ -1,9 +1,8 @@
 """A native Gymnasium vector env of the cut-in: n runs stepped at once by the compiled kernel.
 
-Same observations, actions and outcomes as `CutInEnv`, row by row (actions outside Box(-10, 10) [m/s^2] clipped
-to it, as there). Finished runs stay frozen (no autoreset)
-until they are reset, with `options={"params": X}` for all of them or `options={"reset_mask": m, "params": X}`
-for some.
+Same observations, actions and outcomes as `CutInEnv`, row by row; actions outside Box(-10, 10) [m/s^2] are
+clipped to it, as there. Finished runs stay frozen (no autoreset) until they are reset, with
+`options={"params": X}` for all of them or `options={"reset_mask": m, "params": X}` for some.
 """
 
 from __future__ import annotations
