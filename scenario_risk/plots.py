@@ -78,7 +78,8 @@ def weight_cap(est) -> float | None:
 
 def plot_assessment(runs: pd.DataFrame, planes: Sequence[tuple[str, str]] | None = None, title: str = "",
                     weight_cap: float | None = None):
-    """Figure: crude-MC and IS runs in two parameter planes (collisions marked) and the importance weights.
+    """Figure: crude-MC and IS runs in two parameter planes (collisions marked) and the importance weights (or,
+    for crude Monte Carlo alone, the collisions' impact speeds).
 
     runs: `RiskEstimate.runs` (stage, parameters, collision, min_ttc, weight, ...). weight_cap: the bound on the
     weights (see `weight_cap`), drawn on the histogram when given. The crude-MC collisions are drawn last and
@@ -107,16 +108,21 @@ def plot_assessment(runs: pd.DataFrame, planes: Sequence[tuple[str, str]] | None
         if len(hits["ad"]):
             ax.scatter(hits["ad"][xc], hits["ad"][yc], s=6, marker="x", c="tab:orange", lw=0.5, alpha=0.5,
                        rasterized=True, zorder=3)
-        ax.scatter(hits["mc"][xc], hits["mc"][yc], s=34, marker="D", c="k", edgecolors="white", lw=0.8, zorder=5)
+        big = len(hits["mc"]) <= 300  # a few: large diamonds; many (crude MC only): smaller, still on top
+        ax.scatter(hits["mc"][xc], hits["mc"][yc], s=34 if big else 10, marker="D", c="k", edgecolors="white",
+                   lw=0.8 if big else 0.3, zorder=5, rasterized=not big)
         ax.set_xlabel(LABELS.get(xc, xc))
         ax.set_ylabel(LABELS.get(yc, yc))
         ax.grid(alpha=0.25, lw=0.5)
     handles = [
         Line2D([], [], ls="", marker="o", ms=4, color="0.65", label=f"crude MC runs, drawn from the exposure ({len(mc)})"),
-        Line2D([], [], ls="", marker="o", ms=4, color="tab:blue", label=f"importance-sampling runs ({len(is_)})"),
         Line2D([], [], ls="", marker="D", ms=6, color="k", mec="white", label=f"crude MC collisions ({len(hits['mc'])})"),
-        Line2D([], [], ls="", marker="x", ms=6, color="tab:red", label=f"importance-sampling collisions ({len(hits['is'])})"),
     ]
+    if len(is_):
+        handles[1:1] = [Line2D([], [], ls="", marker="o", ms=4, color="tab:blue",
+                               label=f"importance-sampling runs ({len(is_)})")]
+        handles.append(Line2D([], [], ls="", marker="x", ms=6, color="tab:red",
+                              label=f"importance-sampling collisions ({len(hits['is'])})"))
     if len(ad):
         handles.insert(1, Line2D([], [], ls="", marker="o", ms=4, color="tab:green",
                                  label=f"adaptation runs, shaping the importance density ({len(ad)})"))
@@ -140,9 +146,19 @@ def plot_assessment(runs: pd.DataFrame, planes: Sequence[tuple[str, str]] | None
             ax.axvline(cap, color="k", ls="--", lw=1)
             ax.text(0.02, 0.97, f"dashed line: the weight cap {weight_cap:.3g}\n(the defensive share of p in q\n"
                     "bounds every weight p / q)", transform=ax.transAxes, ha="left", va="top", fontsize=8)
-    else:
+    elif len(is_):
         ax.text(0.5, 0.5, "no collision in the importance-sampling stage", ha="center", va="center",
                 transform=ax.transAxes)
+        ax.set_axis_off()
+    elif len(hits["mc"]) and "impact_speed" in hits["mc"]:
+        # crude MC alone (no weights: every run counts once): how hard the collisions are
+        ax.hist(hits["mc"]["impact_speed"], bins=min(40, max(8, len(hits["mc"]) // 20)), color="k", alpha=0.75)
+        ax.set_title(f"crude Monte Carlo only: every run counts once;\nimpact speeds of the {len(hits['mc'])} "
+                     "collisions", fontsize=9)
+        ax.set_xlabel("impact speed = ego speed - cut-in speed at the first contact [m/s]")
+        ax.set_ylabel("collisions")
+    else:
+        ax.text(0.5, 0.5, "no collision", ha="center", va="center", transform=ax.transAxes)
         ax.set_axis_off()
     if title:
         fig.suptitle(title, fontsize=10)

@@ -23,7 +23,8 @@ def runs_file(tmp_path_factory):
     from scenario_risk import KDE, Assessor
     from scenario_risk.data import bundled
 
-    est = Assessor().estimate(KDE().fit(bundled().to_numpy()), n_mc=2000, n_critical=50, n_is=2000, seed=3)
+    est = Assessor().estimate(KDE().fit(bundled().to_numpy()), n_mc=2000, n_critical=50, n_is=2000, seed=3,
+                              method="adaptive")
     path = tmp_path_factory.mktemp("assess") / "runs.parquet"
     est.runs.to_parquet(path, index=False)
     return path

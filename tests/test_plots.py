@@ -14,7 +14,8 @@ def estimate():
     from scenario_risk import KDE
     from scenario_risk.data import bundled
 
-    return Assessor().estimate(KDE().fit(bundled().to_numpy()), n_mc=3000, n_critical=60, n_is=3000, seed=1)
+    return Assessor().estimate(KDE().fit(bundled().to_numpy()), n_mc=3000, n_critical=60, n_is=3000, seed=1,
+                               method="adaptive")
 
 
 def test_weight_cap_is_the_defensive_bound_and_holds(estimate):
@@ -32,7 +33,7 @@ def test_weight_cap_follows_another_p_share():
 
     options = Adaptive(kde_share=0.75, wide_share=0.15, p_share=0.10)
     est = Assessor().estimate(KDE().fit(bundled().to_numpy()), n_mc=2000, n_critical=50, n_is=2000, seed=2,
-                              options=options)
+                              method="adaptive", options=options)
     stage = next(s for s in est.stages if s["stage"] == "is")
     z_ratio = (stage["runs"] / stage["tries"]) / (est.n_mc / est.tries_mc)
     assert weight_cap(est) == pytest.approx(z_ratio / 0.10, rel=1e-12)
@@ -74,3 +75,13 @@ def test_the_legend_lies_outside_every_panel(estimate):
     legend = fig.legends[0].get_window_extent(renderer)
     for ax in fig.axes:
         assert not legend.overlaps(ax.get_window_extent(renderer))
+
+
+def test_crude_monte_carlo_alone_shows_impact_speeds_and_no_weights(estimate):
+    runs = estimate.runs[estimate.runs["stage"] == "mc"]
+    fig = plot_assessment(runs, title="t")
+    labels = [t.get_text() for t in fig.legends[0].get_texts()]
+    assert not any("importance" in t for t in labels) and any("crude MC collisions" in t for t in labels)
+    hist = fig.axes[-1]
+    assert "impact speed" in hist.get_xlabel() and "every run counts once" in hist.get_title()
+    assert sum(p.get_height() for p in hist.patches) == runs["collision"].sum()

@@ -15,7 +15,8 @@ from scenario_risk.errors import InputError
 from scenario_risk.policy import load_policy
 
 ROOT = Path(__file__).resolve().parents[1]
-SMALL = ["--n-mc", "2000", "--n-critical", "50", "--n-is", "2000", "--quiet", "--json"]
+SMALL = ["--n-mc", "2000", "--n-critical", "50", "--n-is", "2000", "--method", "adaptive", "--bootstrap", "0", "--quiet",
+         "--json"]
 
 IDM_FILE = textwrap.dedent('''
     import numpy as np
@@ -120,7 +121,7 @@ def test_assess_with_a_users_idm_file_equals_the_python_api(policy_dir):
 
     IDM = load_policy("mypolicy:IDM").__class__
     est = Assessor(policy=IDM()).estimate(KDE().fit(bundled().to_numpy()), n_mc=2000, n_critical=50, n_is=2000,
-                                          seed=0)
+                                          method="adaptive", seed=0)
     assert cli["probability"] == est.probability and cli["collisions_is"] == est.collisions_is
 
 
