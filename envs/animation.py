@@ -77,6 +77,9 @@ def run_frames(params, policy=None, every: int = 1, progress: bool = False) -> t
             captions.append(_caption(obs, info))
     bar.close()
     env.close()
+    if not info["collision"]:  # say why the strip stops: the outcome is settled, or the horizon is reached
+        ttc = "inf" if not np.isfinite(info["min_ttc"]) else f"{info['min_ttc']:.2f} s"
+        captions[-1] += f"   END: no collision (min TTC {ttc})"
     return frames, captions, dict(info, legend=legend)
 
 
