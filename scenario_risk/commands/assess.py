@@ -64,7 +64,11 @@ def register(subparsers) -> None:
                         f"data uncertainty, shown beside the simulation's with a combined interval (default "
                         f"{DEFAULT_BOOTSTRAP['kde']} for kde, with its bandwidth kept, {DEFAULT_BOOTSTRAP['nf']} for "
                         "nf; 0: off)")
-    p.add_argument("--seed", type=int, default=0, help="seed of every draw (default 0)")
+    p.add_argument("--policy", metavar="MODULE:ATTRIBUTE", default=None,
+                   help="your own ego controller instead of the FSM: a batched policy (an object, or a class or "
+                        "zero-argument factory making one) with act(obs (n, 7)) -> (n, 1) accelerations [m/s^2] "
+                        "and optionally reset(n), e.g. mypolicy:IDM for a file mypolicy.py in the current folder")
+    p.add_argument("--seed", type=whole_number(0), default=0, help="seed of every draw (default 0)")
     p.add_argument("--out", type=Path, default=None,
                    help=f"folder for {RUNS_FILE} (every run), {SUMMARY_FILE} and {PLOT_FILE}")
     p.add_argument("--json", action="store_true", help="print the summary as one JSON object")
@@ -80,6 +84,15 @@ def _check_out(out: Path | None) -> None:
     parent = out if out.exists() else next((a for a in out.absolute().parents if a.exists()), None)
     if parent is None or not os.access(parent, os.W_OK):
         raise InputError(f"--out {out}: cannot write there")
+
+
+def _policy(spec: str | None):
+    """The system under test: None for the built-in FSM (fused, fastest), else the loaded batched policy."""
+    if spec is None:
+        return None
+    from scenario_risk.policy import load_policy
+
+    return load_policy(spec)
 
 
 def _fitter(kind: str, seed: int):
@@ -121,6 +134,7 @@ def run(args: argparse.Namespace) -> int:
                          f"{args.n_mc + args.n_is}")
     n_boot = DEFAULT_BOOTSTRAP[args.density] if args.bootstrap is None else args.bootstrap
     _check_out(args.out)
+    policy = _policy(args.policy)
     X = load_parameters(args.data, "assess")
     progress = not args.quiet
     say = (lambda msg: print(msg, file=sys.stderr)) if progress else (lambda msg: None)
@@ -131,7 +145,7 @@ def run(args: argparse.Namespace) -> int:
     density = fit(X)
     t_fit = time.perf_counter() - t0
 
-    assessor = Assessor(progress=progress)
+    assessor = Assessor(progress=progress, policy=policy)
     t0 = time.perf_counter()
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", RiskWarning)  # they are in the summary
@@ -152,7 +166,8 @@ def run(args: argparse.Namespace) -> int:
         "estimate_seconds": round(t_est, 3),
         "wide_kernel": args.wide_kernel,
     })
-    if args.data is None:
+    summary["policy"] = args.policy or "fsm"  # the system under test
+    if args.data is None and policy is None:  # the world's true P is the FSM's
         from scenario_risk.data import SyntheticWorld
 
         world = SyntheticWorld()
@@ -196,7 +211,7 @@ def _text(est, summary: dict, args) -> str:
 
 def _write(out: Path, est, summary: dict, args) -> None:
     """Build every file in a temporary folder next to out, then move them in: nothing half-written is left."""
-    from scenario_risk.plots import plot_assessment
+    from scenario_risk.plots import assessment_title, plot_assessment, weight_cap
 
     out = out.absolute()
     out.parent.mkdir(parents=True, exist_ok=True)
@@ -204,9 +219,9 @@ def _write(out: Path, est, summary: dict, args) -> None:
     try:
         runs = est.runs.copy()
         runs.to_parquet(tmp / RUNS_FILE, index=False)
-        title = (f"{args.density}, {est.method}: P = {est.probability:.3g} "
-                 f"[{est.ci[0]:.3g}, {est.ci[1]:.3g}] (95 %)")
-        fig = plot_assessment(runs, title=title)
+        title = assessment_title(est, args.density.upper() if args.density == "kde" else "normalizing flow",
+                                 summary.get("true_probability"), getattr(args, "policy", None))
+        fig = plot_assessment(runs, title=title, weight_cap=weight_cap(est))
         fig.savefig(tmp / PLOT_FILE, dpi=110)
         (tmp / SUMMARY_FILE).write_text(json.dumps(summary, indent=2, allow_nan=False, default=_json_default) + "\n",
                                         encoding="utf-8")

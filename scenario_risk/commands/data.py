@@ -18,7 +18,7 @@ def register(subparsers) -> None:
 
     syn = sub.add_parser("synthetic", help="write n exact draws of the synthetic world as a parameter table")
     syn.add_argument("--n", type=whole_number(1), required=True, help="number of cut-ins")
-    syn.add_argument("--seed", type=int, required=True, help="seed of the draws (the bundled set: 2916)")
+    syn.add_argument("--seed", type=whole_number(0), required=True, help="seed of the draws (the bundled set: 2916)")
     syn.add_argument("--out", type=Path, required=True, help="output table, .csv or .parquet")
     syn.set_defaults(func=run_synthetic)
 
@@ -26,17 +26,24 @@ def register(subparsers) -> None:
         "true-risk", help="crude Monte Carlo of the world's true FSM collision probability (and its entropy)"
     )
     risk.add_argument("--n-runs", type=whole_number(1), default=10_000_000, help="simulated runs (default 1e7)")
-    risk.add_argument("--seed", type=int, default=1, help="seed of the draws (default 1)")
+    risk.add_argument("--seed", type=whole_number(0), default=1, help="seed of the draws (default 1)")
     risk.add_argument("--chunk", type=whole_number(1), default=1_000_000, help="runs per batch (memory bound)")
     risk.add_argument("--out", type=Path, default=None, help="write the metadata JSON there (the bundled one: "
                       "scenario_risk/data/bundled/cutins.json); default: print it")  # fmt: skip
     risk.set_defaults(func=run_true_risk)
 
 
+def _check_table_name(path: Path) -> None:
+    if path.suffix.lower() not in (".csv", ".parquet", ".pq"):
+        raise InputError(f"{path}: unknown table format {path.suffix!r} (use .csv or .parquet)")
+
+
 def run_synthetic(args: argparse.Namespace) -> int:
     from scenario_risk.data.bundled_set import synthetic_table
-    from scenario_risk.data.writing import write_table
+    from scenario_risk.data.writing import check_output_file, write_table
 
+    _check_table_name(args.out)
+    check_output_file(args.out, "table")
     write_table(synthetic_table(args.n, args.seed), args.out)
     print(f"wrote {args.n} synthetic cut-ins (seed {args.seed}) to {args.out}", file=sys.stderr)
     return 0
@@ -46,10 +53,10 @@ def run_true_risk(args: argparse.Namespace) -> int:
     from scenario_risk.data.bundled_set import metadata
     from scenario_risk.data.synthetic import SyntheticWorld
     from scenario_risk.data.true_risk import crude_monte_carlo
-    from scenario_risk.data.writing import write_text
+    from scenario_risk.data.writing import check_output_file, write_text
 
-    if args.out is not None and not args.out.parent.exists():
-        raise InputError(f"{args.out}: folder {args.out.parent} does not exist")
+    if args.out is not None:
+        check_output_file(args.out, "metadata file")
     risk = crude_monte_carlo(SyntheticWorld(), args.n_runs, args.seed, chunk=args.chunk)
     command = f"scenario-risk data true-risk --n-runs {args.n_runs} --seed {args.seed}"
     text = json.dumps(metadata(risk, args.seed, command), indent=2) + "\n"
