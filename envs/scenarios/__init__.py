@@ -1,0 +1,75 @@
+"""The R157 scenario family: one module per scenario, and the registry that names them.
+
+    from envs.scenarios import get_scenario, SCENARIOS
+    spec = get_scenario("cut-out")        # .param_names, .units, .validate(X), .is_valid(X), .env_id, ...
+
+A scenario module holds its parameter names, units and valid set, the initial state, the other vehicles' motion,
+what the ego perceives and the outcome records, as compiled functions on one state row (reset_run, step_run,
+write_obs) shared by its highway-env env, its vector env and its fused rollout. Adding a scenario: one module
+here, one entry in SCENARIOS, an env class, its tests.
+"""
+
+from __future__ import annotations
+
+import importlib
+from dataclasses import dataclass
+from types import ModuleType
+
+import numpy as np
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """What the rest of the code needs to know about a scenario, by name."""
+
+    name: str
+    env_id: str
+    module: str  # envs.scenarios.<module>: the compiled scenario
+    param_names: tuple[str, ...]
+    units: tuple[str, ...]
+    driver_rule: int
+    description: str
+
+    @property
+    def kernel(self) -> ModuleType:
+        """The module with validate, is_valid, rollout_batch (and, except the cut-in, reset/step_batch)."""
+        return importlib.import_module(self.module)
+
+    def validate(self, X, copy: bool = True) -> np.ndarray:
+        """(n, d) float64 parameters, or a ValueError naming the offending parameter."""
+        return self.kernel.validate(X, copy=copy)
+
+    def is_valid(self, X) -> np.ndarray:
+        """Row-wise membership of the valid set, (n, d) -> (n,) bool."""
+        return self.kernel.is_valid(X)
+
+
+SCENARIOS: dict[str, Scenario] = {
+    "cut-in": Scenario(
+        "cut-in", "scenario_risk/CutIn-v0", "envs.scenarios.cut_in",
+        ("ego_speed", "cutin_speed", "lateral_speed", "distance"), ("m/s", "m/s", "m/s", "m"), 0,
+        "a vehicle from the adjacent lane moves in ahead of the ego",
+    ),
+    "cut-out": Scenario(
+        "cut-out", "scenario_risk/CutOut-v0", "envs.scenarios.cut_out",
+        ("ego_speed", "gap", "lateral_speed", "obstacle_distance"), ("m/s", "m", "m/s", "m"), 1,
+        "the lead leaves the ego lane and reveals a stationary vehicle",
+    ),
+    "lead-braking": Scenario(
+        "lead-braking", "scenario_risk/LeadBraking-v0", "envs.scenarios.lead_braking",
+        ("ego_speed", "gap", "deceleration", "speed_drop"), ("m/s", "m", "m/s^2", "m/s"), 1,
+        "the lead brakes at a constant deceleration by a speed drop",
+    ),
+}
+"""The registered scenarios; the cut-in is the default everywhere."""
+DEFAULT_SCENARIO = "cut-in"
+
+
+def get_scenario(name: str) -> Scenario:
+    """The scenario called `name`; ValueError naming the known ones otherwise."""
+    if not isinstance(name, str) or name not in SCENARIOS:
+        raise ValueError(f"unknown scenario {name!r}: use one of {', '.join(SCENARIOS)}")
+    return SCENARIOS[name]
+
+
+__all__ = ["Scenario", "SCENARIOS", "DEFAULT_SCENARIO", "get_scenario"]

@@ -1,0 +1,113 @@
+"""What every R157 scenario shares: the observation layout, the general 2-D TTC of two boxes, validation.
+
+SI units throughout; vehicles are axis-aligned 4.3 m x 1.9 m boxes (envs.physics), 10 Hz, 35 s.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+from envs.observation import OBS_FIELDS as CUT_IN_OBS_FIELDS
+from envs.physics import LENGTH_M, WIDTH_M
+
+OBS_FIELDS: tuple[str, ...] = CUT_IN_OBS_FIELDS + (
+    "other_accel",  # current acceleration of the perceived vehicle [m/s^2] (< 0: its brake lights are on)
+)
+"""Observation of the lead-braking and cut-out envs: the cut-in's seven fields about the one vehicle the ego
+perceives, plus its acceleration. Nothing perceived: gap, lateral_gap, rel_x = +inf, the other's speeds 0."""
+OBS_DIM = len(OBS_FIELDS)
+
+
+@njit(cache=True, error_model="numpy")
+def _overlap_times(d: float, v: float, half: float) -> tuple[float, float]:
+    """Open time interval where |d + v t| < half; (inf, -inf) when empty."""
+    if v == 0.0:
+        if abs(d) < half:
+            return -math.inf, math.inf
+        return math.inf, -math.inf
+    t1 = (-half - d) / v
+    t2 = (half - d) / v
+    return min(t1, t2), max(t1, t2)
+
+
+@njit(cache=True, error_model="numpy")
+def box_ttc(dx: float, dy: float, vx: float, vy: float) -> float:
+    """2-D time-to-collision [s] of two boxes at constant velocities; +inf if they would never overlap.
+
+    dx, dy: other centre minus ego centre [m]; vx, vy: other velocity minus ego velocity [m/s]. The TTC is the
+    start (t >= 0) of the intersection of the open time sets |dx + vx t| < L and |dy + vy t| < W.
+    """
+    lo_x, hi_x = _overlap_times(dx, vx, LENGTH_M)
+    lo_y, hi_y = _overlap_times(dy, vy, WIDTH_M)
+    start = max(0.0, lo_x, lo_y)
+    return start if start < min(hi_x, hi_y) else math.inf
+
+
+@njit(cache=True, error_model="numpy")
+def write_nothing_perceived(out: np.ndarray, v_e: float, a_e: float) -> None:
+    """The observation when the ego perceives no vehicle."""
+    out[0] = math.inf
+    out[1] = math.inf
+    out[2] = math.inf
+    out[3] = v_e
+    out[4] = 0.0
+    out[5] = 0.0
+    out[6] = a_e
+    out[7] = 0.0
+
+
+@njit(cache=True, error_model="numpy")
+def write_perceived(out: np.ndarray, x_e: float, v_e: float, a_e: float, x_o: float, y_o: float, v_o: float,
+                    vy_towards_ego: float, a_o: float) -> None:
+    """The observation of one perceived vehicle (see OBS_FIELDS); the ego is on y = 0."""
+    rel_x = x_o - x_e
+    out[0] = abs(rel_x) - LENGTH_M
+    out[1] = abs(y_o) - WIDTH_M
+    out[2] = rel_x
+    out[3] = v_e
+    out[4] = v_o
+    out[5] = vy_towards_ego
+    out[6] = a_e
+    out[7] = a_o
+
+
+def validate_params(X, names: tuple[str, ...], units: tuple[str, ...], strictly_positive: tuple[bool, ...],
+                    scenario: str, copy: bool = True) -> np.ndarray:
+    """Parameter vectors as C-contiguous float64 (n, d) (one vector (d,) too), or a ValueError naming the first
+    offending parameter, its row and the scenario. Positive (or >= 0 where not strict) and finite."""
+    d = len(names)
+    try:
+        arr = np.array(X, dtype=np.float64, order="C", copy=True if copy else None)
+    except (TypeError, ValueError):
+        raise ValueError(f"{scenario} parameters must be numeric {names}, got {X!r}") from None
+    if arr.ndim == 1:
+        arr = arr[None, :]
+    if arr.ndim != 2 or arr.shape[1] != d:
+        raise ValueError(f"{scenario} parameters must be {d} values {names} per scenario, got shape {np.shape(X)}")
+    strict = np.array(strictly_positive)
+    ok = valid_rows(arr, strict)
+    if not ok.all():
+        row = int(np.flatnonzero(~ok)[0])
+        for k, name in enumerate(names):
+            value = arr[row, k]
+            if not np.isfinite(value):
+                problem = "must be finite"
+            elif strict[k] and value <= 0:
+                problem = "must be > 0"
+            elif value < 0:
+                problem = "must be >= 0"
+            else:
+                continue
+            where = f" (row {row})" if arr.shape[0] > 1 else ""
+            raise ValueError(f"{scenario} {name}{where} {problem} [{units[k]}], got {float(value)!r}")
+    return arr
+
+
+def valid_rows(X: np.ndarray, strict: np.ndarray) -> np.ndarray:
+    """Row-wise: finite, > 0 where strict, >= 0 elsewhere. X (n, d) -> (n,) bool."""
+    with np.errstate(invalid="ignore"):
+        positive = np.where(strict, X > 0, X >= 0)
+    return np.all(np.isfinite(X) & positive, axis=1)

@@ -1,0 +1,175 @@
+"""Cut-out: x = (ego_speed [m/s], gap [m], lateral_speed [m/s], obstacle_distance [m]).
+
+At t = 0 the lead drives in the ego lane `gap` metres ahead (bumper to bumper) at the ego's speed and starts to
+leave the lane at the constant `lateral_speed` until it is on the adjacent lane centre (3.5 m aside); a stationary
+vehicle stands in the ego lane `obstacle_distance` metres beyond the lead's front bumper (to its rear bumper).
+Perception (JRC, docs/r157.md): while the lead is within the wandering zone (lateral offset <= 0.375 m) the ego
+perceives nothing; beyond it, the stationary vehicle. If the lead's box overlaps the stationary vehicle's, the
+lead stops dead there and the ego perceives the stopped lead. The ego may collide with either vehicle.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit, prange
+
+from envs.drivers import RULE_EVENT, decide, initial_reaction
+from envs.physics import DT_S, HORIZON_STEPS, LANE_WIDTH_M, LENGTH_M, advance_ego, boxes_overlap
+from envs.scenarios.common import (
+    OBS_DIM,
+    box_ttc,
+    valid_rows,
+    validate_params,
+    write_nothing_perceived,
+    write_perceived,
+)
+
+NAME = "cut-out"
+PARAM_NAMES: tuple[str, ...] = ("ego_speed", "gap", "lateral_speed", "obstacle_distance")
+PARAM_UNITS: tuple[str, ...] = ("m/s", "m", "m/s", "m")
+STRICTLY_POSITIVE = (True, True, True, True)
+"""Valid set: every parameter finite and > 0."""
+RANDOM_LOW = np.array([5.0, 5.0, 0.1, 2.0])
+RANDOM_HIGH = np.array([36.0, 60.0, 3.0, 150.0])
+"""Box of the draws of reset() without params."""
+DRIVER_RULE = RULE_EVENT
+WANDERING_ZONE_M = 0.375
+"""Lateral offset of the lead [m] beyond which the ego sees past it (R157 Annex 4 Appendix 3; JRC 0.375)."""
+
+X_E, V_E, A_E, X_C, Y_C, V_C, VY, CRASHED, X_S, MIN_TTC, IMPACT, COLLIDED, DONE, STEPS = range(14)
+N_STATE = 14
+
+
+def validate(X, copy: bool = True) -> np.ndarray:
+    """(n, 4) float64 cut-out parameters, or a ValueError naming the parameter."""
+    return validate_params(X, PARAM_NAMES, PARAM_UNITS, STRICTLY_POSITIVE, NAME, copy=copy)
+
+
+def is_valid(X) -> np.ndarray:
+    """Row-wise membership of the valid set, (n, 4) -> (n,) bool."""
+    return valid_rows(np.asarray(X, dtype=np.float64).reshape(-1, 4), np.array(STRICTLY_POSITIVE))
+
+
+@njit(cache=True, error_model="numpy")
+def lateral_speed_now(y_c: float, vy: float, crashed: bool) -> float:
+    """The lead's current lateral speed away from the ego lane [m/s]: vy until on the adjacent lane centre."""
+    return vy if (not crashed and y_c < LANE_WIDTH_M) else 0.0
+
+
+@njit(cache=True, error_model="numpy")
+def advance_cutout(x_c: float, y_c: float, v_c: float, vy: float, crashed: bool,
+                   x_s: float) -> tuple[float, float, float, bool]:
+    """One step of the lead: constant speeds, stopping on the adjacent lane centre; it stops dead where its box
+    overlaps the stationary vehicle's (centre x_s on y = 0). Returns (x_c, y_c, v_c, crashed)."""
+    if crashed:
+        return x_c, y_c, v_c, crashed
+    x_c = x_c + v_c * DT_S
+    y_c = min(y_c + lateral_speed_now(y_c, vy, False) * DT_S, LANE_WIDTH_M)
+    if boxes_overlap(x_s - x_c, y_c):
+        return x_c, y_c, 0.0, True
+    return x_c, y_c, v_c, False
+
+
+@njit(cache=True, error_model="numpy")
+def ttc(s: np.ndarray) -> float:
+    """Smallest 2-D TTC [s] of the ego with the lead and with the stationary vehicle."""
+    vy = lateral_speed_now(s[Y_C], s[VY], s[CRASHED] != 0.0)
+    lead = box_ttc(s[X_C] - s[X_E], s[Y_C], s[V_C] - s[V_E], vy)
+    return min(lead, box_ttc(s[X_S] - s[X_E], 0.0, -s[V_E], 0.0))
+
+
+@njit(cache=True, error_model="numpy")
+def reset_run(s: np.ndarray, params: np.ndarray) -> None:
+    """State row at t = 0."""
+    v0 = params[0]
+    s[X_E], s[V_E], s[A_E] = 0.0, v0, 0.0
+    s[X_C], s[Y_C], s[V_C], s[VY], s[CRASHED] = params[1] + LENGTH_M, 0.0, v0, params[2], 0.0
+    s[X_S] = s[X_C] + params[3] + LENGTH_M
+    s[MIN_TTC] = ttc(s)
+    s[IMPACT], s[COLLIDED], s[DONE], s[STEPS] = 0.0, 0.0, 0.0, 0.0
+
+
+@njit(cache=True, error_model="numpy")
+def step_run(s: np.ndarray, accel: float, early_termination: bool) -> tuple[bool, bool]:
+    """Advance a state row by dt with ego acceleration accel [m/s^2]; returns (terminated, truncated).
+
+    Early termination (valid for an ego that never speeds up): a collision, or the ego at a standstill (the
+    stationary vehicle stays, the lead stands or drives away).
+    """
+    v_prev = s[V_E]
+    s[X_E], s[V_E] = advance_ego(s[X_E], s[V_E], accel)
+    s[A_E] = (s[V_E] - v_prev) / DT_S
+    x_c, y_c, v_c, crashed = advance_cutout(s[X_C], s[Y_C], s[V_C], s[VY], s[CRASHED] != 0.0, s[X_S])
+    s[X_C], s[Y_C], s[V_C], s[CRASHED] = x_c, y_c, v_c, 1.0 if crashed else 0.0
+    s[STEPS] += 1.0
+    hit_lead = boxes_overlap(s[X_C] - s[X_E], s[Y_C])
+    hit_obstacle = boxes_overlap(s[X_S] - s[X_E], 0.0)
+    collided = hit_lead or hit_obstacle
+    if collided:
+        s[COLLIDED], s[MIN_TTC] = 1.0, 0.0
+        s[IMPACT] = s[V_E] - s[V_C] if hit_lead else s[V_E]
+    else:
+        s[MIN_TTC] = min(s[MIN_TTC], ttc(s))
+    terminated = collided or (early_termination and s[V_E] == 0.0)
+    truncated = not terminated and s[STEPS] >= HORIZON_STEPS
+    if terminated or truncated:
+        s[DONE] = 1.0
+    return terminated, truncated
+
+
+@njit(cache=True, error_model="numpy")
+def write_obs(o: np.ndarray, s: np.ndarray) -> None:
+    """Observation of a state row: the stopped lead, else the stationary vehicle once the lead is out of the
+    wandering zone, else nothing."""
+    if s[CRASHED] != 0.0:
+        write_perceived(o, s[X_E], s[V_E], s[A_E], s[X_C], s[Y_C], 0.0, 0.0, 0.0)
+    elif s[Y_C] > WANDERING_ZONE_M:
+        write_perceived(o, s[X_E], s[V_E], s[A_E], s[X_S], 0.0, 0.0, 0.0, 0.0)
+    else:
+        write_nothing_perceived(o, s[V_E], s[A_E])
+
+
+@njit(cache=True, error_model="numpy")
+def rollout_run(params: np.ndarray, driver: int) -> tuple[bool, float, float]:
+    """A built-in driver on one parameter row to the end: (collision, min_ttc [s], impact_speed [m/s])."""
+    s = np.empty(N_STATE)
+    o = np.empty(OBS_DIM)
+    reset_run(s, params)
+    write_obs(o, s)
+    reaction_s, dec, mode = initial_reaction(driver), 0.0, 0.0
+    while True:
+        accel, reaction_s, dec, mode = decide(
+            driver, DRIVER_RULE, o[0], o[1], o[2], o[3], o[4], o[5], o[6], o[7], reaction_s, dec, mode
+        )
+        terminated, truncated = step_run(s, accel, True)
+        write_obs(o, s)
+        if terminated or truncated:
+            return s[COLLIDED] != 0.0, s[MIN_TTC], s[IMPACT]
+
+
+@njit(cache=True, parallel=True, error_model="numpy")
+def rollout_batch(params: np.ndarray, driver: int, collided: np.ndarray, min_ttc: np.ndarray,
+                  impact: np.ndarray) -> None:
+    """rollout_run over the rows (n, 4), in parallel; writes the (n,) outcomes."""
+    for i in prange(params.shape[0]):
+        collided[i], min_ttc[i], impact[i] = rollout_run(params[i], driver)
+
+
+@njit(cache=True, error_model="numpy")
+def reset_batch(state: np.ndarray, params: np.ndarray, mask: np.ndarray, obs: np.ndarray) -> None:
+    for i in range(state.shape[0]):
+        if mask[i]:
+            reset_run(state[i], params[i])
+            write_obs(obs[i], state[i])
+
+
+@njit(cache=True, error_model="numpy")
+def step_batch(state: np.ndarray, actions: np.ndarray, early_termination: bool, obs: np.ndarray,
+               terminated: np.ndarray, truncated: np.ndarray) -> None:
+    for i in range(state.shape[0]):
+        if state[i, DONE] != 0.0:
+            terminated[i] = False
+            truncated[i] = False
+            continue
+        terminated[i], truncated[i] = step_run(state[i], actions[i], early_termination)
+        write_obs(obs[i], state[i])

@@ -1,0 +1,154 @@
+"""Lead-vehicle braking: x = (ego_speed [m/s], gap [m], deceleration [m/s^2], speed_drop [m/s]).
+
+At t = 0 the lead drives in the ego lane `gap` metres ahead (bumper to bumper) at the ego's speed and starts to
+brake at the constant `deceleration` until it has lost `speed_drop` (to standstill when speed_drop >= its speed),
+then holds its speed. The ego perceives the lead all the time, its brake lights included (`other_accel`).
+One step k -> k+1: the driver reads state k; ego: v = max(v + a dt, 0), x += v dt; lead: v = max(v - d dt,
+target) while braking, x += v dt; then the box-overlap test and the 2-D TTC on state k+1 (JRC car following,
+docs/r157.md).
+"""
+
+from __future__ import annotations
+
+
+import numpy as np
+from numba import njit, prange
+
+from envs.drivers import RULE_EVENT, decide, initial_reaction
+from envs.physics import DT_S, HORIZON_STEPS, LENGTH_M, advance_ego, boxes_overlap
+from envs.scenarios.common import OBS_DIM, box_ttc, validate_params, valid_rows, write_perceived
+
+NAME = "lead-braking"
+PARAM_NAMES: tuple[str, ...] = ("ego_speed", "gap", "deceleration", "speed_drop")
+PARAM_UNITS: tuple[str, ...] = ("m/s", "m", "m/s^2", "m/s")
+STRICTLY_POSITIVE = (True, True, True, True)
+"""Valid set: every parameter finite and > 0."""
+RANDOM_LOW = np.array([5.0, 5.0, 1.0, 2.0])
+RANDOM_HIGH = np.array([36.0, 60.0, 9.0, 36.0])
+"""Box of the draws of reset() without params."""
+DRIVER_RULE = RULE_EVENT
+
+X_E, V_E, A_E, X_L, V_L, V_TARGET, DECEL, MIN_TTC, IMPACT, COLLIDED, DONE, STEPS = range(12)
+N_STATE = 12
+
+
+def validate(X, copy: bool = True) -> np.ndarray:
+    """(n, 4) float64 lead-braking parameters, or a ValueError naming the parameter."""
+    return validate_params(X, PARAM_NAMES, PARAM_UNITS, STRICTLY_POSITIVE, NAME, copy=copy)
+
+
+def is_valid(X) -> np.ndarray:
+    """Row-wise membership of the valid set, (n, 4) -> (n,) bool."""
+    return valid_rows(np.asarray(X, dtype=np.float64).reshape(-1, 4), np.array(STRICTLY_POSITIVE))
+
+
+@njit(cache=True, error_model="numpy")
+def lead_accel(v_l: float, v_target: float, decel: float) -> float:
+    """The lead's current acceleration [m/s^2]: -decel while it brakes, 0 once at its target speed."""
+    return -decel if v_l > v_target else 0.0
+
+
+@njit(cache=True, error_model="numpy")
+def advance_lead(x_l: float, v_l: float, v_target: float, decel: float) -> tuple[float, float]:
+    """One step of the lead: brake at decel down to v_target, then hold it (the new speed moves it)."""
+    if v_l > v_target:
+        v_l = max(v_l - decel * DT_S, v_target)
+    return x_l + v_l * DT_S, v_l
+
+
+@njit(cache=True, error_model="numpy")
+def ttc(x_e: float, v_e: float, x_l: float, v_l: float) -> float:
+    """2-D TTC [s] of ego and lead (same lane) at their current velocities."""
+    return box_ttc(x_l - x_e, 0.0, v_l - v_e, 0.0)
+
+
+@njit(cache=True, error_model="numpy")
+def reset_run(s: np.ndarray, params: np.ndarray) -> None:
+    """State row at t = 0."""
+    v0 = params[0]
+    s[X_E], s[V_E], s[A_E] = 0.0, v0, 0.0
+    s[X_L], s[V_L] = params[1] + LENGTH_M, v0
+    s[V_TARGET], s[DECEL] = max(v0 - params[3], 0.0), params[2]
+    s[MIN_TTC] = ttc(s[X_E], v0, s[X_L], v0)
+    s[IMPACT], s[COLLIDED], s[DONE], s[STEPS] = 0.0, 0.0, 0.0, 0.0
+
+
+@njit(cache=True, error_model="numpy")
+def settled(s: np.ndarray) -> bool:
+    """No later step can change the outcome for an ego that never speeds up: it stands still (the lead stands or
+    drives away), or the lead has stopped braking, is ahead and not slower."""
+    return s[V_E] == 0.0 or (s[V_L] <= s[V_TARGET] and s[V_E] <= s[V_L] and s[X_L] - s[X_E] >= LENGTH_M)
+
+
+@njit(cache=True, error_model="numpy")
+def step_run(s: np.ndarray, accel: float, early_termination: bool) -> tuple[bool, bool]:
+    """Advance a state row by dt with ego acceleration accel [m/s^2]; returns (terminated, truncated)."""
+    v_prev = s[V_E]
+    s[X_E], s[V_E] = advance_ego(s[X_E], s[V_E], accel)
+    s[A_E] = (s[V_E] - v_prev) / DT_S
+    s[X_L], s[V_L] = advance_lead(s[X_L], s[V_L], s[V_TARGET], s[DECEL])
+    s[STEPS] += 1.0
+    collided = boxes_overlap(s[X_L] - s[X_E], 0.0)
+    if collided:
+        s[COLLIDED], s[IMPACT], s[MIN_TTC] = 1.0, s[V_E] - s[V_L], 0.0
+    else:
+        s[MIN_TTC] = min(s[MIN_TTC], ttc(s[X_E], s[V_E], s[X_L], s[V_L]))
+    terminated = collided or (early_termination and settled(s))
+    truncated = not terminated and s[STEPS] >= HORIZON_STEPS
+    if terminated or truncated:
+        s[DONE] = 1.0
+    return terminated, truncated
+
+
+@njit(cache=True, error_model="numpy")
+def write_obs(o: np.ndarray, s: np.ndarray) -> None:
+    """Observation of a state row: the lead, with its brake lights."""
+    write_perceived(o, s[X_E], s[V_E], s[A_E], s[X_L], 0.0, s[V_L], 0.0, lead_accel(s[V_L], s[V_TARGET], s[DECEL]))
+
+
+@njit(cache=True, error_model="numpy")
+def rollout_run(params: np.ndarray, driver: int) -> tuple[bool, float, float]:
+    """A built-in driver on one parameter row to the end: (collision, min_ttc [s], impact_speed [m/s])."""
+    s = np.empty(N_STATE)
+    o = np.empty(OBS_DIM)
+    reset_run(s, params)
+    write_obs(o, s)
+    reaction_s, dec, mode = initial_reaction(driver), 0.0, 0.0
+    while True:
+        accel, reaction_s, dec, mode = decide(
+            driver, DRIVER_RULE, o[0], o[1], o[2], o[3], o[4], o[5], o[6], o[7], reaction_s, dec, mode
+        )
+        terminated, truncated = step_run(s, accel, True)
+        write_obs(o, s)
+        if terminated or truncated:
+            return s[COLLIDED] != 0.0, s[MIN_TTC], s[IMPACT]
+
+
+@njit(cache=True, parallel=True, error_model="numpy")
+def rollout_batch(params: np.ndarray, driver: int, collided: np.ndarray, min_ttc: np.ndarray,
+                  impact: np.ndarray) -> None:
+    """rollout_run over the rows (n, 4), in parallel; writes the (n,) outcomes."""
+    for i in prange(params.shape[0]):
+        collided[i], min_ttc[i], impact[i] = rollout_run(params[i], driver)
+
+
+@njit(cache=True, error_model="numpy")
+def reset_batch(state: np.ndarray, params: np.ndarray, mask: np.ndarray, obs: np.ndarray) -> None:
+    for i in range(state.shape[0]):
+        if mask[i]:
+            reset_run(state[i], params[i])
+            write_obs(obs[i], state[i])
+
+
+@njit(cache=True, error_model="numpy")
+def step_batch(state: np.ndarray, actions: np.ndarray, early_termination: bool, obs: np.ndarray,
+               terminated: np.ndarray, truncated: np.ndarray) -> None:
+    for i in range(state.shape[0]):
+        if state[i, DONE] != 0.0:
+            terminated[i] = False
+            truncated[i] = False
+            continue
+        terminated[i], truncated[i] = step_run(state[i], actions[i], early_termination)
+        write_obs(obs[i], state[i])
+
+
