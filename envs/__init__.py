@@ -1,9 +1,10 @@
-"""Gymnasium environments of the cut-in scenario, with the Fuzzy Safety Model as the default ego driver.
+"""Gymnasium environments of the UN R157 scenarios (cut-in, cut-out, lead-vehicle braking) and their drivers.
 
-    import envs                                    # registers "scenario_risk/CutIn-v0" (idempotent)
-    env = gymnasium.make("scenario_risk/CutIn-v0")
+    import envs                                    # registers the ids below (idempotent)
+    env = gymnasium.make("scenario_risk/CutIn-v0")  # also scenario_risk/CutOut-v0, scenario_risk/LeadBraking-v0
     venv = gymnasium.make_vec("scenario_risk/CutIn-v0", num_envs=n, vectorization_mode="vector_entry_point")
-    out = envs.rollout(X)                          # fused batched simulation with the FSM
+    out = envs.rollout(X)                          # fused batched simulation of the cut-in with the FSM
+    out = envs.rollout(X, scenario="cut-out", controller="cc_human")   # any scenario x built-in driver
 """
 
 from __future__ import annotations
@@ -13,11 +14,22 @@ import gymnasium
 from envs.params import PARAM_NAMES, is_valid, validate
 
 ENV_ID = "scenario_risk/CutIn-v0"
+CUT_OUT_ENV_ID = "scenario_risk/CutOut-v0"
+LEAD_BRAKING_ENV_ID = "scenario_risk/LeadBraking-v0"
 
-__all__ = ["ENV_ID", "PARAM_NAMES", "is_valid", "validate", "rollout", "fsm"]
+__all__ = ["ENV_ID", "CUT_OUT_ENV_ID", "LEAD_BRAKING_ENV_ID", "PARAM_NAMES", "is_valid", "validate", "rollout", "fsm"]
 
 
 def _register() -> None:
+    for env_id, entry, vector_entry in (
+        (CUT_OUT_ENV_ID, "envs.cut_out:CutOutEnv", "envs.scenario_vector:CutOutVectorEnv"),
+        (LEAD_BRAKING_ENV_ID, "envs.lead_braking:LeadBrakingEnv", "envs.scenario_vector:LeadBrakingVectorEnv"),
+    ):
+        if env_id not in gymnasium.registry:
+            gymnasium.register(
+                id=env_id, entry_point=entry, vector_entry_point=vector_entry, max_episode_steps=None,
+                disable_env_checker=True,  # as for the cut-in below
+            )
     if ENV_ID in gymnasium.registry:
         return
     gymnasium.register(

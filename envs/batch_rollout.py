@@ -1,4 +1,4 @@
-"""`envs.rollout`: outcomes of many cut-in runs at once."""
+"""`envs.rollout`: outcomes of many runs of a scenario at once."""
 
 from __future__ import annotations
 
@@ -6,22 +6,31 @@ from typing import Any
 
 import numpy as np
 
-from envs.kernel import rollout_batch
-from envs.params import validate
+from envs.drivers import driver_id
+from envs.scenarios import DEFAULT_SCENARIO, get_scenario
 
 DEFAULT_CHUNK = 262_144
 """Rows simulated per chunk: bounds the working memory whatever the size of X."""
 
 
-def rollout(X, controller: Any = "fsm", chunk_size: int = DEFAULT_CHUNK) -> dict[str, np.ndarray]:
-    """Simulate every parameter row of X (n, 4) to its end; returns (n,) arrays.
+def rollout(X, controller: Any = "fsm", chunk_size: int = DEFAULT_CHUNK,
+            scenario: str = DEFAULT_SCENARIO) -> dict[str, np.ndarray]:
+    """Simulate every parameter row of X (n, 4) of `scenario` to its end; returns (n,) arrays.
 
     `collision` (bool), `min_ttc` [s] (+inf: never on a collision course), `impact_speed` [m/s] (0 without
-    collision). controller="fsm" runs the fused compiled path. Any other controller, a batched policy with
-    `act(obs (n, k)) -> (n, 1)` and optionally `reset(n)`, is stepped through the native vector env.
+    collision). scenario: "cut-in" (default; X = ego_speed, cutin_speed, lateral_speed, distance), "cut-out"
+    (ego_speed, gap, lateral_speed, obstacle_distance) or "lead-braking" (ego_speed, gap, deceleration,
+    speed_drop). controller: a built-in driver name ("fsm", "rss", "cc_human", "reg157"), run in the fused
+    compiled path; or a batched policy with `act(obs (n, k)) -> (n, 1)` and optionally `reset(n)`, stepped
+    through the scenario's native vector env (early termination off, since a general controller may speed up).
     """
+    spec = get_scenario(scenario)
     if chunk_size < 1:
         raise ValueError(f"chunk_size must be >= 1, got {chunk_size}")
+    if isinstance(controller, str):
+        driver = driver_id(controller)
+    elif not hasattr(controller, "act"):
+        raise ValueError(f"controller must be a driver name or a batched policy with act(obs), got {controller!r}")
     X = np.asarray(X) if not isinstance(X, np.ndarray) else X
     n = 1 if np.ndim(X) == 1 else len(X)
     out = {
@@ -29,15 +38,20 @@ def rollout(X, controller: Any = "fsm", chunk_size: int = DEFAULT_CHUNK) -> dict
         "min_ttc": np.empty(n),
         "impact_speed": np.empty(n),
     }
-    if isinstance(controller, str) and controller != "fsm":
-        raise ValueError(f"unknown controller {controller!r}: use 'fsm' or a batched policy with act(obs)")
+    kernel = spec.kernel
     for start in range(0, n, chunk_size):
-        chunk = validate(X[start : start + chunk_size] if np.ndim(X) > 1 else X, copy=False)
+        chunk = spec.validate(X[start : start + chunk_size] if np.ndim(X) > 1 else X, copy=False)
         sl = slice(start, start + len(chunk))
         if isinstance(controller, str):
-            rollout_batch(chunk, out["collision"][sl], out["min_ttc"][sl], out["impact_speed"][sl])
+            kernel.rollout_batch(chunk, driver, out["collision"][sl], out["min_ttc"][sl], out["impact_speed"][sl])
         else:
-            from envs.vector import run_policy
+            if spec.name == "cut-in":
+                from envs.vector import run_policy
+            else:
+                from envs.scenario_vector import run_policy as _run
+
+                def run_policy(X, policy, _name=spec.name):
+                    return _run(_name, X, policy)
 
             res = run_policy(chunk, controller)
             for key in out:

@@ -63,7 +63,9 @@ _TAUS = np.array([TAU_S, RSS_TAU_S, CC_TAU_S, REG157_TAU_S])
 def driver_id(name: str) -> int:
     """Index of a built-in driver; ValueError naming the known ones otherwise."""
     if not isinstance(name, str) or name not in DRIVERS:
-        raise ValueError(f"unknown driver {name!r}: use one of {', '.join(DRIVERS)} or a batched policy with act(obs)")
+        raise ValueError(
+            f"unknown controller {name!r}: use a driver name ({', '.join(DRIVERS)}) or a batched policy with act(obs)"
+        )
     return DRIVERS.index(name)
 
 

@@ -101,6 +101,12 @@ def step_run(s: np.ndarray, accel: float, early_termination: bool) -> tuple[bool
     s[A_E] = (s[V_E] - v_prev) / DT_S
     x_c, y_c, v_c, crashed = advance_cutout(s[X_C], s[Y_C], s[V_C], s[VY], s[CRASHED] != 0.0, s[X_S])
     s[X_C], s[Y_C], s[V_C], s[CRASHED] = x_c, y_c, v_c, 1.0 if crashed else 0.0
+    return record_step(s, early_termination)
+
+
+@njit(cache=True, error_model="numpy")
+def record_step(s: np.ndarray, early_termination: bool) -> tuple[bool, bool]:
+    """The records of a state row just moved by one step: collision, min TTC, the end of the run."""
     s[STEPS] += 1.0
     hit_lead = boxes_overlap(s[X_C] - s[X_E], s[Y_C])
     hit_obstacle = boxes_overlap(s[X_S] - s[X_E], 0.0)

@@ -87,6 +87,12 @@ def step_run(s: np.ndarray, accel: float, early_termination: bool) -> tuple[bool
     s[X_E], s[V_E] = advance_ego(s[X_E], s[V_E], accel)
     s[A_E] = (s[V_E] - v_prev) / DT_S
     s[X_L], s[V_L] = advance_lead(s[X_L], s[V_L], s[V_TARGET], s[DECEL])
+    return record_step(s, early_termination)
+
+
+@njit(cache=True, error_model="numpy")
+def record_step(s: np.ndarray, early_termination: bool) -> tuple[bool, bool]:
+    """The records of a state row just moved by one step: collision, min TTC, the end of the run."""
     s[STEPS] += 1.0
     collided = boxes_overlap(s[X_L] - s[X_E], 0.0)
     if collided:
