@@ -48,6 +48,9 @@ CC_RELEASE_DEC = 0.4
 """Deceleration while reacting (foot off the accelerator) [m/s^2]."""
 CC_CRITICAL_TTC_S = 2.0
 """Cut-in: above this TTC at lane entry the cut-in is not critical [s]."""
+CC_FOLLOW_MARGIN = 0.25
+"""Non-critical cut-in: the CC driver stops closing in at this fraction of the gap at lane entry (our choice;
+the JRC stops the run instead)."""
 
 # Reg157 (R157 5.2.5.2)
 REG157_TAU_S = 0.35
@@ -113,6 +116,16 @@ def lane_entry_ttc(gap: float, ego_speed: float, other_speed: float) -> float:
 
 
 @njit(cache=True, error_model="numpy")
+def non_critical_follow(gap: float, rel_x: float, ego_speed: float, other_speed: float, margin: float) -> float:
+    """CC driver after a non-critical cut-in: the constant deceleration [m/s^2] that ends the closing in at
+    `margin` metres, recomputed every step (the gap stays above the margin: no collision, as the JRC assumes)."""
+    closing = ego_speed - other_speed
+    if rel_x > 0.0 and closing > 0.0 and gap > margin:
+        return -closing * closing / (2.0 * (gap - margin))
+    return 0.0
+
+
+@njit(cache=True, error_model="numpy")
 def decide(
     driver: int, rule: int, gap: float, lateral_gap: float, rel_x: float, ego_speed: float, other_speed: float,
     other_lateral_speed: float, ego_accel: float, other_accel: float, reaction_s: float, dec: float, mode: float,
@@ -138,16 +151,12 @@ def decide(
         if rule == RULE_EVENT:
             unsafe = event_perceived(gap, ego_speed, other_speed, other_accel)
         else:
-            if mode != 0.0:  # a non-critical cut-in: follow with the deceleration that just matches the speed
-                closing = ego_speed - other_speed
-                if rel_x > 0.0 and closing > 0.0 and gap > 0.0:
-                    return -closing * closing / (2.0 * gap), reaction_s, dec, mode
-                return 0.0, reaction_s, dec, mode
-            unsafe = rel_x >= 0.0 and lateral_gap <= 0.0
-            if unsafe and lane_entry_ttc(gap, ego_speed, other_speed) > CC_CRITICAL_TTC_S:
-                closing = ego_speed - other_speed
-                accel = -closing * closing / (2.0 * gap) if closing > 0.0 and gap > 0.0 else 0.0
-                return accel, reaction_s, dec, 1.0
+            if mode == 0.0:
+                unsafe = rel_x >= 0.0 and lateral_gap <= 0.0
+                if unsafe and lane_entry_ttc(gap, ego_speed, other_speed) > CC_CRITICAL_TTC_S:
+                    mode = CC_FOLLOW_MARGIN * gap  # not critical (the JRC ends the run here): follow from now on
+            if mode != 0.0:
+                return non_critical_follow(gap, rel_x, ego_speed, other_speed, mode), reaction_s, dec, mode
         if not unsafe:
             return 0.0, reaction_s, dec, mode
         if reaction_s > 0.0:
