@@ -1,4 +1,4 @@
-"""Pictures of one cut-in: frames from the highway-env renderer, saved as an animated GIF or a PNG strip."""
+"""Pictures of one run of a scenario: frames from the highway-env renderer, saved as an animated GIF or a PNG strip."""
 
 from __future__ import annotations
 
@@ -16,18 +16,23 @@ from envs.observation import OBS_FIELDS
 def _caption(obs: np.ndarray, info: dict) -> str:
     o = dict(zip(OBS_FIELDS, obs))
     text = (f"t = {info['time_s']:4.1f} s   gap {o['gap']:5.1f} m   lateral gap {max(o['lateral_gap'], 0):3.1f} m   "
-            f"ego {o['ego_speed']:4.1f} m/s ({o['ego_accel']:+4.1f} m/s²)   cut-in {o['other_speed']:4.1f} m/s")
+            f"ego {o['ego_speed']:4.1f} m/s ({o['ego_accel']:+4.1f} m/s²)   other {o['other_speed']:4.1f} m/s")
     if info["collision"]:
         text += f"   COLLISION at {info['impact_speed']:.2f} m/s"
     return text
 
 
-def run_frames(params, policy=None, every: int = 1) -> tuple[list[np.ndarray], list[str], dict]:
-    """Run one cut-in with `policy` (default the FSM).
+def run_frames(params, policy=None, every: int = 1, scenario: str = "cut-in") -> tuple[list[np.ndarray], list[str], dict]:
+    """Run one scenario (default the cut-in) with `policy` (default the FSM; a driver name works too).
 
     Returns every `every`-th frame (H, W, 3) uint8 (the last one always), a caption per frame, the final info.
     """
-    env = gymnasium.make("scenario_risk/CutIn-v0", render_mode="rgb_array")
+    from envs.drivers import Driver
+    from envs.scenarios import get_scenario
+
+    env = gymnasium.make(get_scenario(scenario).env_id, render_mode="rgb_array")
+    if isinstance(policy, str):
+        policy = Driver(policy, scenario)
     policy = policy or FSM()
     obs, info = env.reset(options={"params": params})
     if hasattr(policy, "reset"):
