@@ -3,8 +3,9 @@
 (a) the highway-env env stepped one scenario at a time, (b) the native vector env stepped with the FSM policy,
 (c) the fused `envs.rollout`, (d) the vector env driven by a user's numpy policy; on one random mixed parameter set (collisions and near misses). Also checks that
 (c) agrees with (a) on every vector, and runs 10^7 scenarios in chunks while recording peak memory.
+Then every R157 scenario x built-in driver: `envs.rollout` against its single highway-env env, side by side.
 
-    python scripts/bench_simulation.py [--n 5000] [--big 10000000] [--seed 0]
+    python scripts/bench_simulation.py [--n 5000] [--big 10000000] [--seed 0] [--r157-n 200000] [--r157-single 300]
 """
 
 from __future__ import annotations
@@ -35,6 +36,59 @@ def mixed_cutins(rng: np.random.Generator, n: int, block: int = 1_000_000) -> np
         X[start : start + m, 2] = rng.uniform(0.15, 2.5, m)
         X[start : start + m, 3] = rng.uniform(0.5, 60.0, m)
     return X
+
+
+def mixed_params(scenario: str, rng: np.random.Generator, n: int) -> np.ndarray:
+    """n valid parameter rows of a scenario, mixing collisions and misses for every built-in driver."""
+    if scenario == "cut-in":
+        return mixed_cutins(rng, n)
+    v = rng.uniform(5.0, 36.0, n)
+    if scenario == "lead-braking":
+        return np.column_stack([v, rng.uniform(2.0, 70.0, n), rng.uniform(1.0, 9.5, n), rng.uniform(2.0, 40.0, n)])
+    return np.column_stack([v, rng.uniform(2.0, 70.0, n), rng.uniform(0.1, 3.0, n), rng.uniform(1.0, 150.0, n)])
+
+
+def single_env_rate(scenario: str, driver: str, X: np.ndarray) -> tuple[float, dict[str, np.ndarray]]:
+    """Scenarios/s of the highway-env env of a scenario, one run at a time, with a built-in driver."""
+    from envs.drivers import Driver
+    from envs.scenarios import get_scenario
+
+    env = gymnasium.make(get_scenario(scenario).env_id)
+    policy = Driver(driver, scenario)
+    out = {"collision": [], "min_ttc": [], "impact_speed": []}
+    t0 = time.perf_counter()
+    for params in X:
+        obs, info = env.reset(options={"params": params})
+        policy.reset(1)
+        terminated = truncated = False
+        while not (terminated or truncated):
+            obs, _, terminated, truncated, info = env.step(policy.act(obs)[0])
+        for key in out:
+            out[key].append(info[key])
+    rate = len(X) / (time.perf_counter() - t0)
+    env.close()
+    return rate, {key: np.array(v) for key, v in out.items()}
+
+
+def r157_table(n: int, n_single: int, seed: int) -> None:
+    """Every scenario x built-in driver: envs.rollout and the single env on the same draws, side by side."""
+    from envs.drivers import DRIVERS
+    from envs.scenarios import SCENARIOS
+
+    print()
+    print(f"R157 scenarios x built-in drivers: envs.rollout on {n:,} mixed draws (best of 3), the single highway-env "
+          f"env on the first {n_single}")
+    print(f"{'scenario':<14}{'driver':<10}{'collide':>9}{'rollout /s':>14}{'single env /s':>15}{'x single':>10}"
+          f"{'identical':>11}")
+    for s_index, scenario in enumerate(SCENARIOS):
+        X = mixed_params(scenario, np.random.default_rng([seed, s_index]), n)
+        for driver in DRIVERS:
+            envs.rollout(X[:10], scenario=scenario, controller=driver)  # load the compiled kernel first
+            rate_r, fast = timed(lambda X: envs.rollout(X, scenario=scenario, controller=driver), X, repeat=3)
+            rate_s, single = single_env_rate(scenario, driver, X[:n_single])
+            same = all(np.array_equal(fast[k][:n_single], single[k]) for k in single)
+            print(f"{scenario:<14}{driver:<10}{fast['collision'].mean():>9.3f}{rate_r:>14,.0f}{rate_s:>15,.0f}"
+                  f"{rate_r / rate_s:>10,.0f}{str(same):>11}")
 
 
 def max_relative_difference(a: np.ndarray, b: np.ndarray) -> float:
@@ -86,6 +140,8 @@ def main() -> None:
     parser.add_argument("--n", type=int, default=5000, help="scenarios in the side-by-side set")
     parser.add_argument("--big", type=int, default=10_000_000, help="scenarios in the chunked run (0: skip)")
     parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--r157-n", type=int, default=200_000, help="draws per scenario x driver for envs.rollout")
+    parser.add_argument("--r157-single", type=int, default=300, help="of them, run in the single env (0: skip)")
     args = parser.parse_args()
 
     X = mixed_cutins(np.random.default_rng(args.seed), args.n)
@@ -127,6 +183,8 @@ def main() -> None:
               f"{rollout_peak / 2**20:,.0f} MB (its outputs included); peak memory of the whole process "
               f"{peak_mb:,.0f} MB, the {Xbig.nbytes / 2**20:,.0f} MB of parameters included")
     print(f"first call in a fresh process (import + cached compiled kernel): {first_call_cost():.2f} s")
+    if args.r157_single:
+        r157_table(args.r157_n, args.r157_single, args.seed)
 
 
 if __name__ == "__main__":

@@ -28,9 +28,10 @@ def _overlap_times(d: float, v: float, half: float) -> tuple[float, float]:
         if abs(d) < half:
             return -math.inf, math.inf
         return math.inf, -math.inf
-    t1 = (-half - d) / v
-    t2 = (half - d) / v
-    return min(t1, t2), max(t1, t2)
+    inv = 1.0 / v
+    t1 = (-half - d) * inv
+    t2 = (half - d) * inv
+    return (t2, t1) if v < 0.0 else (t1, t2)
 
 
 @njit(cache=True, error_model="numpy")
@@ -40,8 +41,10 @@ def box_ttc(dx: float, dy: float, vx: float, vy: float) -> float:
     dx, dy: other centre minus ego centre [m]; vx, vy: other velocity minus ego velocity [m/s]. The TTC is the
     start (t >= 0) of the intersection of the open time sets |dx + vx t| < L and |dy + vy t| < W.
     """
-    lo_x, hi_x = _overlap_times(dx, vx, LENGTH_M)
     lo_y, hi_y = _overlap_times(dy, vy, WIDTH_M)
+    if hi_y <= 0.0:  # never side by side from now on (the common case of a vehicle moving away laterally)
+        return math.inf
+    lo_x, hi_x = _overlap_times(dx, vx, LENGTH_M)
     start = max(0.0, lo_x, lo_y)
     return start if start < min(hi_x, hi_y) else math.inf
 

@@ -10,18 +10,18 @@ lead stops dead there and the ego perceives the stopped lead. The ego may collid
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 from numba import njit, prange
 
 from envs.drivers import RULE_EVENT, decide, initial_reaction
-from envs.physics import DT_S, HORIZON_STEPS, LANE_WIDTH_M, LENGTH_M, advance_ego, boxes_overlap
+from envs.physics import DT_S, HORIZON_STEPS, LANE_WIDTH_M, LENGTH_M, WIDTH_M, advance_ego, boxes_overlap
 from envs.scenarios.common import (
     OBS_DIM,
     box_ttc,
     valid_rows,
     validate_params,
-    write_nothing_perceived,
-    write_perceived,
 )
 
 NAME = "cut-out"
@@ -71,11 +71,10 @@ def advance_cutout(x_c: float, y_c: float, v_c: float, vy: float, crashed: bool,
 
 
 @njit(cache=True, error_model="numpy")
-def ttc(s: np.ndarray) -> float:
+def ttc(x_e: float, v_e: float, x_c: float, y_c: float, v_c: float, vy: float, crashed: bool, x_s: float) -> float:
     """Smallest 2-D TTC [s] of the ego with the lead and with the stationary vehicle."""
-    vy = lateral_speed_now(s[Y_C], s[VY], s[CRASHED] != 0.0)
-    lead = box_ttc(s[X_C] - s[X_E], s[Y_C], s[V_C] - s[V_E], vy)
-    return min(lead, box_ttc(s[X_S] - s[X_E], 0.0, -s[V_E], 0.0))
+    lead = box_ttc(x_c - x_e, y_c, v_c - v_e, lateral_speed_now(y_c, vy, crashed))
+    return min(lead, box_ttc(x_s - x_e, 0.0, -v_e, 0.0))
 
 
 @njit(cache=True, error_model="numpy")
@@ -85,72 +84,108 @@ def reset_run(s: np.ndarray, params: np.ndarray) -> None:
     s[X_E], s[V_E], s[A_E] = 0.0, v0, 0.0
     s[X_C], s[Y_C], s[V_C], s[VY], s[CRASHED] = params[1] + LENGTH_M, 0.0, v0, params[2], 0.0
     s[X_S] = s[X_C] + params[3] + LENGTH_M
-    s[MIN_TTC] = ttc(s)
+    s[MIN_TTC] = ttc(s[X_E], v0, s[X_C], 0.0, v0, params[2], False, s[X_S])
     s[IMPACT], s[COLLIDED], s[DONE], s[STEPS] = 0.0, 0.0, 0.0, 0.0
 
 
 @njit(cache=True, error_model="numpy")
-def step_run(s: np.ndarray, accel: float, early_termination: bool) -> tuple[bool, bool]:
-    """Advance a state row by dt with ego acceleration accel [m/s^2]; returns (terminated, truncated).
+def move(x_e: float, v_e: float, x_c: float, y_c: float, v_c: float, vy: float, crashed: bool, x_s: float,
+         accel: float) -> tuple[float, float, float, float, float, float, bool]:
+    """Every vehicle one step on: (x_e, v_e, a_e, x_c, y_c, v_c, crashed)."""
+    x_e_new, v_e_new = advance_ego(x_e, v_e, accel)
+    x_c, y_c, v_c, crashed = advance_cutout(x_c, y_c, v_c, vy, crashed, x_s)
+    return x_e_new, v_e_new, (v_e_new - v_e) / DT_S, x_c, y_c, v_c, crashed
 
-    Early termination (valid for an ego that never speeds up): a collision, or the ego at a standstill (the
-    stationary vehicle stays, the lead stands or drives away).
-    """
-    v_prev = s[V_E]
-    s[X_E], s[V_E] = advance_ego(s[X_E], s[V_E], accel)
-    s[A_E] = (s[V_E] - v_prev) / DT_S
-    x_c, y_c, v_c, crashed = advance_cutout(s[X_C], s[Y_C], s[V_C], s[VY], s[CRASHED] != 0.0, s[X_S])
-    s[X_C], s[Y_C], s[V_C], s[CRASHED] = x_c, y_c, v_c, 1.0 if crashed else 0.0
-    return record_step(s, early_termination)
+
+@njit(cache=True, error_model="numpy")
+def record(x_e: float, v_e: float, x_c: float, y_c: float, v_c: float, vy: float, crashed: bool, x_s: float,
+           min_ttc: float, steps: int, early_termination: bool) -> tuple[float, int, bool, float, bool, bool]:
+    """The records of a state just moved by one step: (min_ttc, steps, collided, impact_speed, terminated,
+    truncated). Early termination (valid for an ego that never speeds up): a collision, or the ego at a standstill
+    (the stationary vehicle stays, the lead stands or drives away)."""
+    steps += 1
+    hit_lead = boxes_overlap(x_c - x_e, y_c)
+    collided = hit_lead or boxes_overlap(x_s - x_e, 0.0)
+    impact = 0.0
+    if collided:
+        min_ttc = 0.0
+        impact = v_e - v_c if hit_lead else v_e
+    else:
+        min_ttc = min(min_ttc, ttc(x_e, v_e, x_c, y_c, v_c, vy, crashed, x_s))
+    terminated = collided or (early_termination and v_e == 0.0)
+    truncated = not terminated and steps >= HORIZON_STEPS
+    return min_ttc, steps, collided, impact, terminated, truncated
 
 
 @njit(cache=True, error_model="numpy")
 def record_step(s: np.ndarray, early_termination: bool) -> tuple[bool, bool]:
-    """The records of a state row just moved by one step: collision, min TTC, the end of the run."""
-    s[STEPS] += 1.0
-    hit_lead = boxes_overlap(s[X_C] - s[X_E], s[Y_C])
-    hit_obstacle = boxes_overlap(s[X_S] - s[X_E], 0.0)
-    collided = hit_lead or hit_obstacle
+    """`record` on a state row just moved by one step; returns (terminated, truncated)."""
+    min_ttc, steps, collided, impact, terminated, truncated = record(
+        s[X_E], s[V_E], s[X_C], s[Y_C], s[V_C], s[VY], s[CRASHED] != 0.0, s[X_S], s[MIN_TTC], int(s[STEPS]),
+        early_termination,
+    )
+    s[MIN_TTC], s[STEPS] = min_ttc, float(steps)
     if collided:
-        s[COLLIDED], s[MIN_TTC] = 1.0, 0.0
-        s[IMPACT] = s[V_E] - s[V_C] if hit_lead else s[V_E]
-    else:
-        s[MIN_TTC] = min(s[MIN_TTC], ttc(s))
-    terminated = collided or (early_termination and s[V_E] == 0.0)
-    truncated = not terminated and s[STEPS] >= HORIZON_STEPS
+        s[COLLIDED], s[IMPACT] = 1.0, impact
     if terminated or truncated:
         s[DONE] = 1.0
     return terminated, truncated
 
 
 @njit(cache=True, error_model="numpy")
+def step_run(s: np.ndarray, accel: float, early_termination: bool) -> tuple[bool, bool]:
+    """Advance a state row by dt with ego acceleration accel [m/s^2]; returns (terminated, truncated)."""
+    x_e, v_e, a_e, x_c, y_c, v_c, crashed = move(
+        s[X_E], s[V_E], s[X_C], s[Y_C], s[V_C], s[VY], s[CRASHED] != 0.0, s[X_S], accel
+    )
+    s[X_E], s[V_E], s[A_E], s[X_C], s[Y_C], s[V_C] = x_e, v_e, a_e, x_c, y_c, v_c
+    s[CRASHED] = 1.0 if crashed else 0.0
+    return record_step(s, early_termination)
+
+
+@njit(cache=True, error_model="numpy")
+def perceive(x_e: float, x_c: float, y_c: float, crashed: bool,
+             x_s: float) -> tuple[float, float, float, float]:
+    """What the ego perceives: (gap, lateral_gap, rel_x [m], speed [m/s]) of the stopped lead, else of the
+    stationary vehicle once the lead is out of the wandering zone, else nothing (+inf, +inf, +inf, 0)."""
+    if crashed:
+        rel_x = x_c - x_e
+        return abs(rel_x) - LENGTH_M, abs(y_c) - WIDTH_M, rel_x, 0.0
+    if y_c > WANDERING_ZONE_M:
+        rel_x = x_s - x_e
+        return abs(rel_x) - LENGTH_M, -WIDTH_M, rel_x, 0.0
+    return math.inf, math.inf, math.inf, 0.0
+
+
+@njit(cache=True, error_model="numpy")
 def write_obs(o: np.ndarray, s: np.ndarray) -> None:
-    """Observation of a state row: the stopped lead, else the stationary vehicle once the lead is out of the
-    wandering zone, else nothing."""
-    if s[CRASHED] != 0.0:
-        write_perceived(o, s[X_E], s[V_E], s[A_E], s[X_C], s[Y_C], 0.0, 0.0, 0.0)
-    elif s[Y_C] > WANDERING_ZONE_M:
-        write_perceived(o, s[X_E], s[V_E], s[A_E], s[X_S], 0.0, 0.0, 0.0, 0.0)
-    else:
-        write_nothing_perceived(o, s[V_E], s[A_E])
+    """Observation of a state row (envs.scenarios.common.OBS_FIELDS); every perceived vehicle stands still."""
+    o[0], o[1], o[2], o[4] = perceive(s[X_E], s[X_C], s[Y_C], s[CRASHED] != 0.0, s[X_S])
+    o[3], o[5], o[6], o[7] = s[V_E], 0.0, s[A_E], 0.0
 
 
 @njit(cache=True, error_model="numpy")
 def rollout_run(params: np.ndarray, driver: int) -> tuple[bool, float, float]:
-    """A built-in driver on one parameter row to the end: (collision, min_ttc [s], impact_speed [m/s])."""
-    s = np.empty(N_STATE)
-    o = np.empty(OBS_DIM)
-    reset_run(s, params)
-    write_obs(o, s)
+    """A built-in driver on one parameter row to the end: (collision, min_ttc [s], impact_speed [m/s]).
+
+    The steps of step_run and write_obs on local scalars."""
+    v0, vy = params[0], params[2]
+    x_e, v_e, a_e = 0.0, v0, 0.0
+    x_c, y_c, v_c, crashed = params[1] + LENGTH_M, 0.0, v0, False
+    x_s = x_c + params[3] + LENGTH_M
+    min_ttc, steps = ttc(x_e, v_e, x_c, y_c, v_c, vy, crashed, x_s), 0
     reaction_s, dec, mode = initial_reaction(driver), 0.0, 0.0
     while True:
+        gap, lateral_gap, rel_x, v_o = perceive(x_e, x_c, y_c, crashed, x_s)
         accel, reaction_s, dec, mode = decide(
-            driver, DRIVER_RULE, o[0], o[1], o[2], o[3], o[4], o[5], o[6], o[7], reaction_s, dec, mode
+            driver, DRIVER_RULE, gap, lateral_gap, rel_x, v_e, v_o, 0.0, a_e, 0.0, reaction_s, dec, mode
         )
-        terminated, truncated = step_run(s, accel, True)
-        write_obs(o, s)
+        x_e, v_e, a_e, x_c, y_c, v_c, crashed = move(x_e, v_e, x_c, y_c, v_c, vy, crashed, x_s, accel)
+        min_ttc, steps, collided, impact, terminated, truncated = record(
+            x_e, v_e, x_c, y_c, v_c, vy, crashed, x_s, min_ttc, steps, True
+        )
         if terminated or truncated:
-            return s[COLLIDED] != 0.0, s[MIN_TTC], s[IMPACT]
+            return collided, min_ttc, impact
 
 
 @njit(cache=True, parallel=True, error_model="numpy")

@@ -15,7 +15,7 @@ import numpy as np
 from numba import njit, prange
 
 from envs.drivers import RULE_EVENT, decide, initial_reaction
-from envs.physics import DT_S, HORIZON_STEPS, LENGTH_M, advance_ego, boxes_overlap
+from envs.physics import DT_S, HORIZON_STEPS, LENGTH_M, WIDTH_M, advance_ego, boxes_overlap
 from envs.scenarios.common import OBS_DIM, box_ttc, validate_params, valid_rows, write_perceived
 
 NAME = "lead-braking"
@@ -74,36 +74,52 @@ def reset_run(s: np.ndarray, params: np.ndarray) -> None:
 
 
 @njit(cache=True, error_model="numpy")
-def settled(s: np.ndarray) -> bool:
-    """No later step can change the outcome for an ego that never speeds up: it stands still (the lead stands or
-    drives away), or the lead has stopped braking, is ahead and not slower."""
-    return s[V_E] == 0.0 or (s[V_L] <= s[V_TARGET] and s[V_E] <= s[V_L] and s[X_L] - s[X_E] >= LENGTH_M)
+def move(x_e: float, v_e: float, x_l: float, v_l: float, v_target: float, decel: float,
+         accel: float) -> tuple[float, float, float, float, float]:
+    """Both vehicles one step on: (x_e, v_e, a_e, x_l, v_l)."""
+    x_e_new, v_e_new = advance_ego(x_e, v_e, accel)
+    x_l, v_l = advance_lead(x_l, v_l, v_target, decel)
+    return x_e_new, v_e_new, (v_e_new - v_e) / DT_S, x_l, v_l
+
+
+@njit(cache=True, error_model="numpy")
+def record(x_e: float, v_e: float, x_l: float, v_l: float, v_target: float, min_ttc: float, steps: int,
+           early_termination: bool) -> tuple[float, int, bool, float, bool, bool]:
+    """The records of a state just moved by one step: (min_ttc, steps, collided, impact_speed, terminated,
+    truncated). Early termination, valid for an ego that never speeds up: a collision; the ego at a standstill
+    (the lead stands or drives away); or the lead done braking, ahead and not slower (the gap only grows)."""
+    steps += 1
+    collided = boxes_overlap(x_l - x_e, 0.0)
+    impact = 0.0
+    if collided:
+        min_ttc, impact = 0.0, v_e - v_l
+    else:
+        min_ttc = min(min_ttc, ttc(x_e, v_e, x_l, v_l))
+    settled = v_e == 0.0 or (v_l <= v_target and v_e <= v_l and x_l - x_e >= LENGTH_M)
+    terminated = collided or (early_termination and settled)
+    truncated = not terminated and steps >= HORIZON_STEPS
+    return min_ttc, steps, collided, impact, terminated, truncated
+
+
+@njit(cache=True, error_model="numpy")
+def record_step(s: np.ndarray, early_termination: bool) -> tuple[bool, bool]:
+    """`record` on a state row just moved by one step; returns (terminated, truncated)."""
+    min_ttc, steps, collided, impact, terminated, truncated = record(
+        s[X_E], s[V_E], s[X_L], s[V_L], s[V_TARGET], s[MIN_TTC], int(s[STEPS]), early_termination
+    )
+    s[MIN_TTC], s[STEPS] = min_ttc, float(steps)
+    if collided:
+        s[COLLIDED], s[IMPACT] = 1.0, impact
+    if terminated or truncated:
+        s[DONE] = 1.0
+    return terminated, truncated
 
 
 @njit(cache=True, error_model="numpy")
 def step_run(s: np.ndarray, accel: float, early_termination: bool) -> tuple[bool, bool]:
     """Advance a state row by dt with ego acceleration accel [m/s^2]; returns (terminated, truncated)."""
-    v_prev = s[V_E]
-    s[X_E], s[V_E] = advance_ego(s[X_E], s[V_E], accel)
-    s[A_E] = (s[V_E] - v_prev) / DT_S
-    s[X_L], s[V_L] = advance_lead(s[X_L], s[V_L], s[V_TARGET], s[DECEL])
+    s[X_E], s[V_E], s[A_E], s[X_L], s[V_L] = move(s[X_E], s[V_E], s[X_L], s[V_L], s[V_TARGET], s[DECEL], accel)
     return record_step(s, early_termination)
-
-
-@njit(cache=True, error_model="numpy")
-def record_step(s: np.ndarray, early_termination: bool) -> tuple[bool, bool]:
-    """The records of a state row just moved by one step: collision, min TTC, the end of the run."""
-    s[STEPS] += 1.0
-    collided = boxes_overlap(s[X_L] - s[X_E], 0.0)
-    if collided:
-        s[COLLIDED], s[IMPACT], s[MIN_TTC] = 1.0, s[V_E] - s[V_L], 0.0
-    else:
-        s[MIN_TTC] = min(s[MIN_TTC], ttc(s[X_E], s[V_E], s[X_L], s[V_L]))
-    terminated = collided or (early_termination and settled(s))
-    truncated = not terminated and s[STEPS] >= HORIZON_STEPS
-    if terminated or truncated:
-        s[DONE] = 1.0
-    return terminated, truncated
 
 
 @njit(cache=True, error_model="numpy")
@@ -114,20 +130,26 @@ def write_obs(o: np.ndarray, s: np.ndarray) -> None:
 
 @njit(cache=True, error_model="numpy")
 def rollout_run(params: np.ndarray, driver: int) -> tuple[bool, float, float]:
-    """A built-in driver on one parameter row to the end: (collision, min_ttc [s], impact_speed [m/s])."""
-    s = np.empty(N_STATE)
-    o = np.empty(OBS_DIM)
-    reset_run(s, params)
-    write_obs(o, s)
+    """A built-in driver on one parameter row to the end: (collision, min_ttc [s], impact_speed [m/s]).
+
+    The steps of step_run and write_obs on local scalars."""
+    v0, decel = params[0], params[2]
+    v_target = max(v0 - params[3], 0.0)
+    x_e, v_e, a_e, x_l, v_l = 0.0, v0, 0.0, params[1] + LENGTH_M, v0
+    min_ttc, steps = ttc(x_e, v_e, x_l, v_l), 0
     reaction_s, dec, mode = initial_reaction(driver), 0.0, 0.0
     while True:
+        rel_x = x_l - x_e
         accel, reaction_s, dec, mode = decide(
-            driver, DRIVER_RULE, o[0], o[1], o[2], o[3], o[4], o[5], o[6], o[7], reaction_s, dec, mode
+            driver, DRIVER_RULE, abs(rel_x) - LENGTH_M, abs(0.0) - WIDTH_M, rel_x, v_e, v_l, 0.0, a_e,
+            lead_accel(v_l, v_target, decel), reaction_s, dec, mode,
+        )  # fmt: skip
+        x_e, v_e, a_e, x_l, v_l = move(x_e, v_e, x_l, v_l, v_target, decel, accel)
+        min_ttc, steps, collided, impact, terminated, truncated = record(
+            x_e, v_e, x_l, v_l, v_target, min_ttc, steps, True
         )
-        terminated, truncated = step_run(s, accel, True)
-        write_obs(o, s)
         if terminated or truncated:
-            return s[COLLIDED] != 0.0, s[MIN_TTC], s[IMPACT]
+            return collided, min_ttc, impact
 
 
 @njit(cache=True, parallel=True, error_model="numpy")
