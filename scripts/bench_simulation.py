@@ -75,9 +75,11 @@ def r157_table(n: int, n_single: int, seed: int) -> None:
     from envs.drivers import DRIVERS
     from envs.scenarios import SCENARIOS
 
+    import os
+
     print()
     print(f"R157 scenarios x built-in drivers: envs.rollout on {n:,} mixed draws (best of 3), the single highway-env "
-          f"env on the first {n_single}")
+          f"env on the first {n_single}; load average before: {os.getloadavg()[0]:.1f}")
     print(f"{'scenario':<14}{'driver':<10}{'collide':>9}{'rollout /s':>14}{'single env /s':>15}{'x single':>10}"
           f"{'identical':>11}")
     for s_index, scenario in enumerate(SCENARIOS):
@@ -89,6 +91,7 @@ def r157_table(n: int, n_single: int, seed: int) -> None:
             same = all(np.array_equal(fast[k][:n_single], single[k]) for k in single)
             print(f"{scenario:<14}{driver:<10}{fast['collision'].mean():>9.3f}{rate_r:>14,.0f}{rate_s:>15,.0f}"
                   f"{rate_r / rate_s:>10,.0f}{str(same):>11}")
+    print(f"load average after: {os.getloadavg()[0]:.1f} ({os.cpu_count()} CPUs)")
 
 
 def max_relative_difference(a: np.ndarray, b: np.ndarray) -> float:
