@@ -21,14 +21,13 @@ __all__ = ["ENV_ID", "CUT_OUT_ENV_ID", "LEAD_BRAKING_ENV_ID", "PARAM_NAMES", "is
 
 
 def _register() -> None:
-    for env_id, entry, vector_entry in (
-        (CUT_OUT_ENV_ID, "envs.cut_out:CutOutEnv", "envs.scenario_vector:CutOutVectorEnv"),
-        (LEAD_BRAKING_ENV_ID, "envs.lead_braking:LeadBrakingEnv", "envs.scenario_vector:LeadBrakingVectorEnv"),
-    ):
-        if env_id not in gymnasium.registry:
+    from envs.scenarios import SCENARIOS
+
+    for spec in SCENARIOS.values():
+        if spec.env_id != ENV_ID and spec.env_id not in gymnasium.registry:
             gymnasium.register(
-                id=env_id, entry_point=entry, vector_entry_point=vector_entry, max_episode_steps=None,
-                disable_env_checker=True,  # as for the cut-in below
+                id=spec.env_id, entry_point=spec.entry_point, vector_entry_point=spec.vector_entry_point,
+                max_episode_steps=None, disable_env_checker=True,  # as for the cut-in below
             )
     if ENV_ID in gymnasium.registry:
         return

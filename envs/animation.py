@@ -22,7 +22,9 @@ def _caption(obs: np.ndarray, info: dict) -> str:
     return text
 
 
-def run_frames(params, policy=None, every: int = 1, scenario: str = "cut-in") -> tuple[list[np.ndarray], list[str], dict]:
+def run_frames(
+    params, policy=None, every: int = 1, scenario: str = "cut-in"
+) -> tuple[list[np.ndarray], list[str], dict]:
     """Run one scenario (default the cut-in) with `policy` (default the FSM; a driver name works too).
 
     Returns every `every`-th frame (H, W, 3) uint8 (the last one always), a caption per frame, the final info.

@@ -168,8 +168,9 @@ def decide(
         unsafe = event_perceived(gap, ego_speed, other_speed, other_accel)
     else:
         closing = ego_speed - other_speed
+        threshold_s = closing / (2.0 * REG157_DEC) + REG157_TAU_S + 0.1
         unsafe = (rel_x >= 0.0 and lateral_gap <= REG157_LAT_SAFE_M
-                  and not lane_entry_ttc(gap, ego_speed, other_speed) > closing / (2.0 * REG157_DEC) + REG157_TAU_S + 0.1)
+                  and not lane_entry_ttc(gap, ego_speed, other_speed) > threshold_s)
     if not unsafe:
         return 0.0, reaction_s, dec, mode
     if reaction_s > 0.0:

@@ -6,7 +6,8 @@
 A scenario module holds its parameter names, units and valid set, the initial state, the other vehicles' motion,
 what the ego perceives and the outcome records, as compiled functions on one state row (reset_run, step_run,
 write_obs) shared by its highway-env env, its vector env and its fused rollout. Adding a scenario: one module
-here, one entry in SCENARIOS, an env class, its tests.
+here, one entry in SCENARIOS (registered from there), a small env subclass of envs.scenario_env.ScenarioEnv
+and a one-line vector env subclass, its tests.
 """
 
 from __future__ import annotations
@@ -29,6 +30,8 @@ class Scenario:
     units: tuple[str, ...]
     driver_rule: int
     description: str
+    entry_point: str  # the highway-env env class
+    vector_entry_point: str  # the native vector env class
 
     @property
     def kernel(self) -> ModuleType:
@@ -49,16 +52,19 @@ SCENARIOS: dict[str, Scenario] = {
         "cut-in", "scenario_risk/CutIn-v0", "envs.scenarios.cut_in",
         ("ego_speed", "cutin_speed", "lateral_speed", "distance"), ("m/s", "m/s", "m/s", "m"), 0,
         "a vehicle from the adjacent lane moves in ahead of the ego",
+        "envs.cut_in:CutInEnv", "envs.vector:CutInVectorEnv",
     ),
     "cut-out": Scenario(
         "cut-out", "scenario_risk/CutOut-v0", "envs.scenarios.cut_out",
         ("ego_speed", "gap", "lateral_speed", "obstacle_distance"), ("m/s", "m", "m/s", "m"), 1,
         "the lead leaves the ego lane and reveals a stationary vehicle",
+        "envs.cut_out:CutOutEnv", "envs.scenario_vector:CutOutVectorEnv",
     ),
     "lead-braking": Scenario(
         "lead-braking", "scenario_risk/LeadBraking-v0", "envs.scenarios.lead_braking",
         ("ego_speed", "gap", "deceleration", "speed_drop"), ("m/s", "m", "m/s^2", "m/s"), 1,
         "the lead brakes at a constant deceleration by a speed drop",
+        "envs.lead_braking:LeadBrakingEnv", "envs.scenario_vector:LeadBrakingVectorEnv",
     ),
 }
 """The registered scenarios; the cut-in is the default everywhere."""
