@@ -22,7 +22,8 @@ def rollout(X, controller: Any = "fsm", chunk_size: int = DEFAULT_CHUNK,
     (ego_speed, gap, lateral_speed, obstacle_distance) or "lead-braking" (ego_speed, gap, deceleration,
     speed_drop). controller: a built-in driver name ("fsm", "rss", "cc_human", "reg157"), run in the fused
     compiled path; or a batched policy with `act(obs (n, k)) -> (n, 1)` and optionally `reset(n)`, stepped
-    through the scenario's native vector env (early termination off, since a general controller may speed up).
+    through the scenario's native vector env (early termination off, since a general controller may speed up,
+    except for the FSM and envs.drivers.Driver policies).
     """
     spec = get_scenario(scenario)
     if chunk_size < 1:
@@ -45,15 +46,18 @@ def rollout(X, controller: Any = "fsm", chunk_size: int = DEFAULT_CHUNK,
         if isinstance(controller, str):
             kernel.rollout_batch(chunk, driver, out["collision"][sl], out["min_ttc"][sl], out["impact_speed"][sl])
         else:
-            if spec.name == "cut-in":
-                from envs.vector import run_policy
-            else:
-                from envs.scenario_vector import run_policy as _run
-
-                def run_policy(X, policy, _name=spec.name):
-                    return _run(_name, X, policy)
-
-            res = run_policy(chunk, controller)
+            res = _run_policy(spec.name, chunk, controller)
             for key in out:
                 out[key][sl] = res[key]
     return out
+
+
+def _run_policy(scenario: str, X: np.ndarray, policy) -> dict[str, np.ndarray]:
+    """A batched policy through the scenario's native vector env."""
+    if scenario == "cut-in":
+        from envs.vector import run_policy
+
+        return run_policy(X, policy)
+    from envs.scenario_vector import run_policy
+
+    return run_policy(scenario, X, policy)
