@@ -70,6 +70,41 @@ def single_env_rate(scenario: str, driver: str, X: np.ndarray) -> tuple[float, d
     return rate, {key: np.array(v) for key, v in out.items()}
 
 
+def cpu_per_run_us(scenario: str, driver: str, X: np.ndarray) -> float:
+    """CPU time per run [us] of envs.rollout on one thread (best of 3): what the load of other jobs changes least."""
+    import numba
+
+    threads = numba.get_num_threads()
+    numba.set_num_threads(1)
+    try:
+        best = np.inf
+        for _ in range(3):
+            t0 = time.process_time()
+            envs.rollout(X, scenario=scenario, controller=driver)
+            best = min(best, time.process_time() - t0)
+    finally:
+        numba.set_num_threads(threads)
+    return 1e6 * best / len(X)
+
+
+def run_lengths(scenario: str, driver: str, X: np.ndarray) -> tuple[float, float]:
+    """(mean steps per run, fraction of runs lasting all 35 s) in the vector env stepped with the driver."""
+    from envs.drivers import Driver
+    from envs.scenario_vector import ScenarioVectorEnv
+    from envs.vector import CutInVectorEnv
+
+    venv = CutInVectorEnv(len(X)) if scenario == "cut-in" else ScenarioVectorEnv(len(X), scenario=scenario)
+    policy = Driver(driver, scenario)
+    obs, _ = venv.reset(options={"params": X})
+    policy.reset(len(X))
+    done = np.zeros(len(X), dtype=bool)
+    while not done.all():
+        obs, _, terminated, truncated, _ = venv.step(policy.act(obs))
+        done = terminated | truncated
+    steps = venv._state[:, -1]  # STEPS is the last state column of every scenario kernel
+    return float(steps.mean()), float(np.mean(steps == 350))
+
+
 def r157_table(n: int, n_single: int, seed: int) -> None:
     """Every scenario x built-in driver: envs.rollout and the single env on the same draws, side by side."""
     from envs.drivers import DRIVERS
@@ -81,7 +116,7 @@ def r157_table(n: int, n_single: int, seed: int) -> None:
     print(f"R157 scenarios x built-in drivers: envs.rollout on {n:,} mixed draws (best of 3), the single highway-env "
           f"env on the first {n_single}; load average before: {os.getloadavg()[0]:.1f}")
     print(f"{'scenario':<14}{'driver':<10}{'collide':>9}{'rollout /s':>14}{'single env /s':>15}{'x single':>10}"
-          f"{'identical':>11}")
+          f"{'identical':>11}{'CPU us':>10}{'steps':>8}{'35 s':>8}")
     for s_index, scenario in enumerate(SCENARIOS):
         X = mixed_params(scenario, np.random.default_rng([seed, s_index]), n)
         for driver in DRIVERS:
@@ -89,8 +124,10 @@ def r157_table(n: int, n_single: int, seed: int) -> None:
             rate_r, fast = timed(lambda X: envs.rollout(X, scenario=scenario, controller=driver), X, repeat=3)
             rate_s, single = single_env_rate(scenario, driver, X[:n_single])
             same = all(np.array_equal(fast[k][:n_single], single[k]) for k in single)
+            cpu_us = cpu_per_run_us(scenario, driver, X[:50_000])
+            steps, full = run_lengths(scenario, driver, X[:2000])
             print(f"{scenario:<14}{driver:<10}{fast['collision'].mean():>9.3f}{rate_r:>14,.0f}{rate_s:>15,.0f}"
-                  f"{rate_r / rate_s:>10,.0f}{str(same):>11}")
+                  f"{rate_r / rate_s:>10,.0f}{str(same):>11}{cpu_us:>10.2f}{steps:>8.0f}{full:>8.1%}")
     print(f"load average after: {os.getloadavg()[0]:.1f} ({os.cpu_count()} CPUs)")
 
 

@@ -113,7 +113,7 @@ def test_rollout_matches_plain_python_oracle(scenario, driver, rng):
         np.testing.assert_allclose(fast["impact_speed"][i], ref["impact_speed"], rtol=1e-9, atol=1e-12)
 
 
-@pytest.mark.parametrize("scenario", NEW)
+@pytest.mark.parametrize("scenario", ("cut-in",) + NEW)
 def test_early_termination_is_outcome_neutral_and_highway_env_sees_the_same_collisions(scenario, rng):
     """Every built-in driver: full 350-step runs give the outcomes of early-terminated ones, and highway-env's
     rectangle test reports our box overlap on every step."""
