@@ -1,4 +1,4 @@
-"""Pictures of one cut-in: highway-env frames with captions, a legend, the direction of travel and a scale bar,
+"""Pictures of one run of a scenario (the cut-in by default): highway-env frames with captions, a legend, the direction of travel and a scale bar,
 saved as an animated GIF or a PNG strip of six moments (the collision frame always among them, outlined in red).
 
 The view follows the ego; traffic drives from left to right. Files are written whole or not at all, with the
@@ -46,8 +46,10 @@ def _caption(obs: np.ndarray, info: dict) -> str:
     return text
 
 
-def run_frames(params, policy=None, every: int = 1, progress: bool = False) -> tuple[list[np.ndarray], list[str], dict]:
-    """Run one cut-in with `policy` (default the FSM).
+def run_frames(
+    params, policy=None, every: int = 1, progress: bool = False, scenario: str = "cut-in"
+) -> tuple[list[np.ndarray], list[str], dict]:
+    """Run one scenario (default the cut-in) with `policy` (default the FSM; a driver name works too).
 
     Returns every `every`-th frame (H, W, 3) uint8 (the last one always), a caption per frame, and the final
     info, with "legend" (a `Legend`: the renderer's scale and the vehicles' colours) added. progress: a bar over
@@ -55,15 +57,20 @@ def run_frames(params, policy=None, every: int = 1, progress: bool = False) -> t
     """
     from tqdm.auto import tqdm
 
+    from envs.drivers import Driver
     from envs.physics import HORIZON_STEPS
+    from envs.scenarios import get_scenario
 
-    env = gymnasium.make("scenario_risk/CutIn-v0", render_mode="rgb_array")
+    env = gymnasium.make(get_scenario(scenario).env_id, render_mode="rgb_array")
+    if isinstance(policy, str):
+        policy = Driver(policy, scenario)
     bar = tqdm(total=HORIZON_STEPS, desc="rendering", unit="step", leave=False, disable=None if progress else True)
     policy = policy or FSM()
     obs, info = env.reset(options={"params": params})
     base = env.unwrapped
     legend = Legend(px_per_m=float(base.config["scaling"]), ego_rgb=tuple(base.vehicle.color),
-                    cutin_rgb=tuple(base.cutin_vehicle.color))
+                    cutin_rgb=tuple(getattr(base, "cutin_vehicle", base.road.vehicles[-1]).color),
+                    **({} if scenario == "cut-in" else {"cutin_name": "other vehicle"}))
     if hasattr(policy, "reset"):
         policy.reset(1)
     frames, captions, k = [env.render()], [_caption(obs, info)], 0
