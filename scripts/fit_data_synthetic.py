@@ -2,7 +2,7 @@
 
 The lateral speed is not in the TNO data (it comes from the literature), so the fit uses the (z, w, s) chain only,
 with the truck class and its weight held fixed. Prints the fitted values that synthetic.py carries, rounded.
-    python scripts/fit_data_synthetic.py [/work/shared/data/tno_cutins.csv]
+    python scripts/fit_data_synthetic.py [TABLE.csv]   (default: the shipped scenario_risk/data/bundled/tno_cutins.csv)
 """
 
 from __future__ import annotations
@@ -59,4 +59,6 @@ def main(path: str) -> None:
 
 
 if __name__ == "__main__":
-    main(sys.argv[1] if len(sys.argv) > 1 else "/work/shared/data/tno_cutins.csv")
+    from scenario_risk.data.bundled_set import TNO_CSV
+
+    main(sys.argv[1] if len(sys.argv) > 1 else str(TNO_CSV))

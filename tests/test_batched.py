@@ -18,8 +18,8 @@ def test_rollout_matches_single_env(rng):
     fast, ref = envs.rollout(X), run_episodes(X)
     assert np.array_equal(fast["collision"], ref["collision"])
     assert 25 < ref["collision"].sum() < 475
-    for key in ("min_ttc", "impact_speed"):
-        np.testing.assert_allclose(fast[key], ref[key], rtol=1e-9, atol=0)
+    for key in ("min_ttc", "impact_speed"):  # the README: bit for bit (one compiled physics, written once)
+        np.testing.assert_array_equal(fast[key], ref[key])
 
 
 def test_vector_env_with_fsm_equals_rollout_exactly(rng):

@@ -49,10 +49,11 @@ def test_numba_loss_gradient_and_statistics_equal_torch_autograd(d: int) -> None
     g_torch = torch.cat([g.reshape(-1) for g in torch.autograd.grad(loss, leaves)]).numpy()
     theta = torch.cat([t.detach().reshape(-1) for t in leaves]).numpy().copy()
     loss_nb, grad, stats = F._numba_loss_grad(layout, theta, degrees, X, drops)
-    assert loss_nb == pytest.approx(loss.item(), rel=1e-12)
+    # the README's tolerance: 2e-15 of the largest gradient (measured: at most 6e-16 for d = 1, 3, 4)
+    assert loss_nb == pytest.approx(loss.item(), rel=2e-15)
     assert (grad[fmask == 0] == 0).all()  # masked weights: no gradient at all (they are not in the kernel)
-    np.testing.assert_allclose(grad * fmask, g_torch * fmask, atol=1e-12 * np.abs(g_torch).max())
-    np.testing.assert_allclose(stats, stats_t[0, :, :, 0].numpy(), rtol=1e-12)
+    np.testing.assert_allclose(grad * fmask, g_torch * fmask, rtol=0, atol=2e-15 * np.abs(g_torch).max())
+    np.testing.assert_allclose(stats, stats_t[0, :, :, 0].numpy(), rtol=0, atol=2e-15 * np.abs(stats).max())
     with torch.no_grad():
         lp_eval, _ = F._flow_log_prob(
             [{k: v.detach() for k, v in p.items()} for p in params], torch.from_numpy(stats[None, :, :, None]),
@@ -135,6 +136,20 @@ def test_torch_and_numba_trainers_agree_without_dropout() -> None:
     np.testing.assert_allclose(a.log_prob(X[:20]), b.log_prob(X[:20]), rtol=1e-3)
 
 
+def test_both_trainers_stop_every_member_at_the_same_iteration() -> None:
+    """One early-stopping protocol: on a small over-fitting case (40 points, 3 initialisations x 2 data sets, no
+    dropout, float64) every member of both trainers stops at the same iteration, `patience` after its best."""
+    X = np.random.default_rng(3).normal(size=(40, 2)) @ np.array([[1.0, 0.6], [0.0, 0.8]]) + 4
+    settings = FlowSettings(dropout=0.0, max_iter=600, patience=20, n_init=3, dtype="float64", lr=3e-3)
+    a = fit_flows([X, X[:20]], [7, 8], settings=settings, trainer="torch")
+    b = fit_flows([X, X[:20]], [7, 8], settings=settings, trainer="numba")
+    for fa, fb in zip(a, b):
+        assert (fa.init_n_iter_ < settings.max_iter).all()  # every member stopped early, none ran out
+        np.testing.assert_array_equal(fa.init_n_iter_, fb.init_n_iter_)
+        assert fa.best_iter_ == fb.best_iter_ and fa.n_iter_ == fb.n_iter_ == fa.best_iter_ + settings.patience
+        assert len(set(fa.init_n_iter_)) > 1  # members stop at their own iterations, not together
+
+
 @pytest.mark.parametrize("trainer", ["torch", "numba"])
 def test_fit_flows_batches_data_sets_of_different_sizes(trainer: str) -> None:
     rng = np.random.default_rng(4)
@@ -146,10 +161,42 @@ def test_fit_flows_batches_data_sets_of_different_sizes(trainer: str) -> None:
         assert f.d_ == 3 and np.isfinite(f.log_prob(X)).all()
         assert f.val_log_likelihood_ == max(f.init_val_log_likelihoods_)
         # own early stopping: stopped exactly `patience` iterations after its best (or at max_iter)
-        assert f.n_iter_ == min(settings.max_iter, f.best_iter_ + settings.patience) or f.n_iter_ % 10 == 0
+        assert f.n_iter_ == min(settings.max_iter, f.best_iter_ + settings.patience)
     again = fit_flows(data, [1, 2, 3], settings=settings, trainer=trainer)
     for f, g in zip(flows, again):
         np.testing.assert_array_equal(f.log_prob(data[0]), g.log_prob(data[0]))
+
+
+_FIT_AND_SCORE = """
+import sys, numpy as np, torch
+from scenario_risk.density import NormalizingFlow
+X = np.load(sys.argv[1])
+for trainer in ("numba", "torch"):
+    from scenario_risk.density import fit_flows, FlowSettings
+    (f,) = fit_flows([X], [11], settings=FlowSettings(max_iter=60, patience=10, n_init=2), trainer=trainer)
+    np.save(sys.argv[2] + trainer + ".npy", np.concatenate([f.log_prob(X), f.sample(50, 3).ravel()]))
+"""
+
+
+def test_same_seed_same_model_bit_for_bit_across_processes(tmp_path) -> None:
+    """The README's claim: two fresh processes fit the same flow from the same seed, bit for bit (both trainers)."""
+    import os
+    import subprocess
+    import sys
+
+    X = np.random.default_rng(9).normal(size=(120, 3)) * [1.0, 2.0, 0.5] + [0.0, 3.0, 1.0]
+    np.save(tmp_path / "X.npy", X)
+    from pathlib import Path
+
+    root = str(Path(__file__).resolve().parents[1])  # this checkout's package, whatever is installed
+    env = dict(os.environ, PYTHONPATH=os.pathsep.join([root, os.environ.get("PYTHONPATH", "")]))
+    for run in ("a", "b"):
+        subprocess.run([sys.executable, "-c", _FIT_AND_SCORE, str(tmp_path / "X.npy"), str(tmp_path / run)],
+                       check=True, env=env, timeout=600)
+    for trainer in ("numba", "torch"):
+        a, b = np.load(tmp_path / f"a{trainer}.npy"), np.load(tmp_path / f"b{trainer}.npy")
+        assert np.isfinite(a).all()
+        np.testing.assert_array_equal(a, b)
 
 
 def test_defaults_are_the_study_protocol() -> None:
@@ -166,9 +213,13 @@ def test_bad_settings_and_arguments() -> None:
         fit_flows([X, X], [1])
     with pytest.raises(ValueError, match="columns"):
         fit_flows([X, X[:, :1]], [1, 2])
-    with pytest.raises(ValueError, match="CUDA|device"):
-        if torch.cuda.is_available():
-            raise ValueError("device: skip")
+
+
+def test_cuda_is_refused_where_there_is_none() -> None:
+    if torch.cuda.is_available():
+        pytest.skip("a CUDA device is present: nothing to refuse")
+    X = np.random.default_rng(0).normal(size=(50, 2))
+    with pytest.raises(ValueError, match="CUDA is not available"):
         NormalizingFlow(device="cuda").fit(X)
 
 
@@ -187,3 +238,21 @@ def test_flow_beats_a_single_gaussian_on_a_multimodal_sample() -> None:
         np.linalg.det(2 * np.pi * cov)
     )
     assert flow.log_prob(T).mean() > gauss.mean() + 0.3
+
+
+@pytest.mark.slow
+def test_kernel_compilation_is_announced_once(tmp_path) -> None:
+    """A cold kernel cache prints one line on stderr; the next process loads the cache and prints nothing."""
+    import os
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    root = str(Path(__file__).resolve().parents[1])
+    env = dict(os.environ, SCENARIO_RISK_KERNEL_DIR=str(tmp_path), PYTHONPATH=root)
+    code = "from scenario_risk.density import flow_kernels; flow_kernels.kernels(1, 2, 2, 4)"
+    first = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, timeout=900)
+    second = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, timeout=900)
+    assert first.returncode == second.returncode == 0
+    assert first.stderr.count("compiling the flow kernels once for d=1") == 1
+    assert "compiling" not in second.stderr

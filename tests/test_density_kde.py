@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import math
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -13,7 +12,6 @@ from scipy.stats import gaussian_kde
 
 from scenario_risk.density.kde import KDE, kde_scales, loo_bandwidth, loo_bracket, loo_log_likelihood
 
-CUTINS = Path("/work/shared/data/tno_cutins.csv")
 
 
 def _sample(n: int, d: int, seed: int) -> np.ndarray:
@@ -97,14 +95,15 @@ def test_bandwidth_at_the_bracket_edge_is_returned_like_the_reference() -> None:
     assert abs(loo_bandwidth(Z) - _golden_reference(Z)) < 1e-4
 
 
-@pytest.mark.skipif(not CUTINS.exists(), reason="shared real data not present")
 def test_check_value_on_tno_cutins() -> None:
-    import pandas as pd
+    """The check value of docs/estimation.md on the shipped copy of the 297 TNO cut-ins (runs everywhere)."""
+    from scenario_risk.data import tno
 
-    X = pd.read_csv(CUTINS)[["distance", "cutin_speed", "ego_speed"]].to_numpy()
+    X = tno()[["distance", "cutin_speed", "ego_speed"]].to_numpy()
+    assert X.shape == (297, 3)
     kde = KDE().fit(X)
     np.testing.assert_allclose(kde.scale_, [12.913, 4.963, 3.110], atol=5e-4)
-    assert kde.bandwidth_ == pytest.approx(0.38169, abs=5e-6)
+    assert kde.bandwidth_ == pytest.approx(0.381686, abs=5e-7)  # the README's figure, to its last digit
 
 
 def test_fixed_bandwidth_and_factor() -> None:

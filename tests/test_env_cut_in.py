@@ -128,8 +128,9 @@ def test_same_seed_same_trajectory():
     a, pa = trajectory(7)
     b, pb = trajectory(7)
     assert np.array_equal(a, b) and np.array_equal(pa, pb)
-    c, _ = trajectory(8)
-    assert not np.array_equal(pa, c[0]) or a.shape != c.shape or not np.array_equal(a, c)
+    c, pc = trajectory(8)
+    assert not np.array_equal(pa, pc)  # another seed draws another scenario (4 parameters against 4)
+    assert not np.array_equal(a[0], c[0])  # so the run starts from another observation too
     d, _ = trajectory(1, (30.0, 20.0, 0.8, 12.0))
     e, _ = trajectory(2, (30.0, 20.0, 0.8, 12.0))
     assert np.array_equal(d, e)

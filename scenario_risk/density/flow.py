@@ -11,7 +11,7 @@ log-likelihood (evaluation mode), best parameters kept, best of 4 initialisation
 
 Why it is fast: K members (initialisations x data sets) live in one (K, P) parameter matrix and run through
 batched matrix products (torch.baddbmm); one Adam update, one snapshot of the best parameters and one early-
-stopping test per iteration serve all members; stopped members are dropped from the batch as training goes.
+stopping test per iteration serve all members; a member leaves the batch at the iteration it stops.
 The permutations are folded into the autoregressive masks (a permuted input order is the same as permuted input
 degrees, and batch norm and the base density are per-feature), so no tensor is ever permuted.
 
@@ -19,7 +19,13 @@ On the CPU the default trainer is "numba" instead (flow_kernels): code generated
 MADE in registers and vectorises across points; the permutations are moved into the data (batch norm reads its rows
 in the next layer's order), which makes every mask a compile-time constant, so masked weights cost nothing; one
 member per thread. Same model, split, initialisation and protocol as the torch trainer (tests compare losses and
-gradients with torch autograd to ~1e-15); only the dropout noise stream differs.
+gradients with torch autograd to 2e-15 of the largest gradient, and check that both trainers stop every member at
+the same iteration); only the dropout noise stream differs.
+
+The early-stopping protocol, one for both trainers: after every iteration the member's validation log-likelihood
+(evaluation mode) is computed; if it is strictly higher than the best so far, the parameters and running statistics
+are kept as the best; a member stops at the first iteration `patience` iterations after its best (n_iter_ =
+best_iter_ + patience), or at max_iter. NaN never counts as an improvement.
 """
 
 from __future__ import annotations
@@ -587,24 +593,24 @@ def _fit_batch(
                 b_.copy_(torch.where(improved.view(-1, *([1] * (t.dim() - 1))), t, b_))
             best_running = torch.where(improved[:, None, None, None, None], running, best_running)
 
-            if it % 10 == 0:
-                stopped = (it - best_iter) >= settings.patience
-                n_stop = int(stopped.sum())
-                if n_stop == Kc:
+            # the one early-stopping protocol (flow_kernels.train_member runs the same): checked after every
+            # iteration, a member stops at the first iteration `patience` after its best, its best kept
+            stopped = (it - best_iter) >= settings.patience
+            if bool(stopped.any()):
+                retire(torch.nonzero(stopped).squeeze(1), it)
+                if bool(stopped.all()):
+                    ids = ids[:0]
                     break
-                if n_stop >= max(1, Kc // 4):
-                    # drop finished members so that the others train on a smaller batch
-                    retire(torch.nonzero(stopped).squeeze(1), it)
-                    alive = torch.nonzero(~stopped).squeeze(1)
-                    ids, Xtr, wtr, wtr2, Xva, wva2 = ids[alive], Xtr[alive], wtr[alive], wtr2[alive], Xva[alive], wva2[alive]
-                    tr_count, va_count = tr_count[alive], va_count[alive]
-                    wmask = _select(wmask, alive)
-                    leaves = [t.detach()[alive].requires_grad_(True) for t in leaves]
-                    adam_m = [t[alive] for t in adam_m]
-                    adam_v = [t[alive] for t in adam_v]
-                    best = [t[alive] for t in best]
-                    running, best_running = running[alive], best_running[alive]
-                    best_val, best_iter = best_val[alive], best_iter[alive]
+                alive = torch.nonzero(~stopped).squeeze(1)
+                ids, Xtr, wtr, wtr2, Xva, wva2 = ids[alive], Xtr[alive], wtr[alive], wtr2[alive], Xva[alive], wva2[alive]
+                tr_count, va_count = tr_count[alive], va_count[alive]
+                wmask = _select(wmask, alive)
+                leaves = [t.detach()[alive].requires_grad_(True) for t in leaves]
+                adam_m = [t[alive] for t in adam_m]
+                adam_v = [t[alive] for t in adam_v]
+                best = [t[alive] for t in best]
+                running, best_running = running[alive], best_running[alive]
+                best_val, best_iter = best_val[alive], best_iter[alive]
     retire(torch.arange(ids.numel(), device=dev), it)
     return _pick_best(results, structure, settings, seeds, d, dev, degrees)
 

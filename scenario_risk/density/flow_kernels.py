@@ -686,6 +686,10 @@ def kernels(D: int, H: int, B: int, L: int):
     if not _cache_is_warm(path, name) and not os.environ.get("SCENARIO_RISK_KERNEL_NO_SUBPROCESS"):
         import subprocess
 
+        # once per machine and kernel shape: say why the first fit is slow (stderr, so --json stays clean)
+        print(f"compiling the flow kernels once for d={D} (about a minute; cached afterwards)", file=sys.stderr,
+              flush=True)
+
         code = f"from scenario_risk.density.flow_kernels import _warm_up; _warm_up({D}, {H}, {B}, {L})"
         env = dict(os.environ, SCENARIO_RISK_KERNEL_NO_SUBPROCESS="1")
         subprocess.run([sys.executable, "-c", code], check=False, env=env)  # on failure: compile here instead
