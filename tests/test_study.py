@@ -19,7 +19,7 @@ from scenario_risk.study.results import TIMING_COLUMNS, StudyFolder, summarize
 from scenario_risk.study.units import Unit, plan, split, unit_seeds
 
 TINY = Preset(name="tiny", fractions=(0.3, 0.6), repetitions=3, n_mc=200, n_critical=10, n_is=200,
-              flow=(("n_init", 1), ("max_iter", 10), ("patience", 5)), max_rows=150, flow_group=2)
+              flow=(("n_init", 1), ("max_iter", 10), ("patience", 5)), max_rows=150, flow_group=2, accurate_rel=0.3)
 
 
 @pytest.fixture(scope="module")
@@ -37,6 +37,11 @@ def _run(X, world, out, **kw):
 
 def _comparable(df: pd.DataFrame) -> pd.DataFrame:
     return df.drop(columns=list(TIMING_COLUMNS)).reset_index(drop=True)
+
+
+def _assert_identical(a: pd.DataFrame, b: pd.DataFrame) -> None:
+    """The README's "identical rows": every value equal, no tolerance (timings aside)."""
+    pd.testing.assert_frame_equal(_comparable(a), _comparable(b), check_exact=True)
 
 
 @pytest.fixture(scope="module")
@@ -110,12 +115,20 @@ def test_plan_covers_every_unit_once_and_prefixes_cover_fractions():
 
 def test_presets():
     p = get_preset("paper")
-    assert len(p.fractions) == 30 and p.fractions[0] == pytest.approx(0.1) and p.fractions[-1] == pytest.approx(0.9237)
-    # log-spaced; (0.9237 / 0.1)^(1/29) = 1.0797 (estimation.md's ratio 1.0826 would need 29 values)
-    assert np.allclose(np.diff(np.log(p.fractions)), np.log(0.9237 / 0.1) / 29)
+    # the paper's fractions: 0.1 x 1.08264^k, k = 0..29, i.e. logspace(-1, 0, 30), from 0.1 to 1.0
+    assert np.array_equal(p.fractions, np.logspace(-1, 0, 30)) and p.fractions[-1] == 1.0
+    assert np.allclose(np.diff(np.log(p.fractions)), np.log(1.08264), atol=1e-5)
+    assert p.fractions[-2] == pytest.approx(0.9237, abs=1e-4)  # the last one with a test set
     assert (p.repetitions, p.n_mc, p.n_critical, p.n_is, p.flow, p.method) == (50, 10_000, 200, 10_000, (), "paper")
+    assert p.accurate_rel == 0.03 and get_preset("quick").fractions[-1] == 1.0
+    real = get_preset("real-quick")
+    assert (real.data, real.lateral_speed, real.fractions) == ("tno", 1.0, get_preset("quick").fractions)
     with pytest.raises(InputError):
         Preset(name="bad", fractions=(0.5, 0.2), repetitions=2)
+    with pytest.raises(InputError, match=r"\(0, 1\]"):
+        Preset(name="bad", fractions=(0.5, 1.2), repetitions=2)
+    with pytest.raises(InputError, match="lateral_speed"):
+        Preset(name="bad", fractions=(0.5,), repetitions=2, lateral_speed=-1.0)
     with pytest.raises(InputError):
         Preset(name="bad", fractions=(0.5,), repetitions=2, flow=(("n_inits", 1),))
     with pytest.raises(InputError):
@@ -143,8 +156,10 @@ def test_resume_after_stop_equals_uninterrupted(data, reference, tmp_path):
     X, world = data
     first = _run(X, world, tmp_path, workers=1, max_units=1)
     assert first.ran == 1 and not first.complete and len(first.table) == 2  # the partial table so far
-    (tmp_path / "units" / ".f01_r000.parquet.999.tmp").write_bytes(b"half-written")
+    stale = tmp_path / "units" / ".f01_r000.parquet.999.tmp"
+    stale.write_bytes(b"half-written")  # what an interrupted write leaves behind
     second = _run(X, world, tmp_path, workers=1, max_units=2)
+    assert not stale.exists()  # the resume removed it
     assert (second.skipped, second.ran) == (1, 2)
     folder = StudyFolder(tmp_path)
     # plan order: (f0: r0 r1), (f1: r0 r1), (f0: r2), ...; f0 r1 done, f1 r1 not: a half-done block
@@ -152,7 +167,7 @@ def test_resume_after_stop_equals_uninterrupted(data, reference, tmp_path):
     done_before = len(folder.done())
     last = _run(X, world, tmp_path, workers=1)
     assert last.complete and last.skipped == done_before
-    pd.testing.assert_frame_equal(_comparable(last.table), _comparable(reference.table))
+    _assert_identical(last.table, reference.table)
     again = _run(X, world, tmp_path, workers=1)
     assert again.ran == 0 and len(again.table) == len(reference.table)
 
@@ -162,18 +177,19 @@ def test_local_pool_and_dask_cluster_equal_in_process(data, reference, tmp_path)
 
     X, world = data
     pool = _run(X, world, tmp_path / "pool", workers=2)
-    pd.testing.assert_frame_equal(_comparable(pool.table), _comparable(reference.table))
+    _assert_identical(pool.table, reference.table)
     with distributed.LocalCluster(n_workers=2, processes=True, threads_per_worker=1, dashboard_address=None,
                                   silence_logs=50) as cluster:
         dask_run = _run(X, world, tmp_path / "dask", scheduler=cluster.scheduler_address)
-    pd.testing.assert_frame_equal(_comparable(dask_run.table), _comparable(reference.table))
+    _assert_identical(dask_run.table, reference.table)
 
 
 def test_other_study_in_same_folder_is_refused(data, reference, tmp_path):
     X, world = data
     _run(X, world, tmp_path, workers=1, max_units=1)
-    with pytest.raises(InputError, match="different study"):
-        run_study(TINY.with_(seed=1), X, tmp_path, world=world, progress=False, workers=1)
+    with pytest.raises(InputError, match=r"different study \(preset\.seed: 0 there, 1 here\);"):
+        run_study(TINY.with_(seed=1), X, tmp_path, world=world, true_probability=world.true_probability,
+                  progress=False, workers=1)
 
 
 # -- tables, figures, report ---------------------------------------------------------------------------------
@@ -181,7 +197,7 @@ def test_other_study_in_same_folder_is_refused(data, reference, tmp_path):
 
 def test_summary_against_numpy(reference):
     t, s = reference.table, reference.summary
-    assert len(s) == 2 * 3
+    assert len(s) == 2 * 4  # 2 fractions x (2 log-likelihoods, paper P, accurate P)
     g = t[(t.fraction_index == 1) & (t.estimator == "nf")]["loglik_front"]
     row = s[(s.fraction_index == 1) & (s.metric == "loglik_front")].iloc[0]
     assert row["nf_median"] == pytest.approx(np.median(g))
@@ -193,6 +209,8 @@ def test_summary_against_numpy(reference):
     p = metrics.mann_whitney(t[(t.fraction_index == 0) & (t.estimator == "kde")]["probability"],
                              t[(t.fraction_index == 0) & (t.estimator == "nf")]["probability"])
     assert risk["p_value"].iloc[0] == pytest.approx(p)
+    se = t[(t.fraction_index == 0) & (t.estimator == "nf")]["std_error"]
+    assert risk["nf_se_median"].iloc[0] == pytest.approx(np.median(se))
 
 
 def test_figures_and_report(reference, tmp_path):
@@ -205,11 +223,86 @@ def test_figures_and_report(reference, tmp_path):
     identity = {"preset": TINY.identity(), "data": {"name": "x", "rows": 150}, "truth": {"known_density": True}}
     text = render(reference.summary, reference.table, identity)
     assert "fig_risk.png" in text and "Findings" in text and "truth" in text
+    assert text.index("In one sentence") < text.index("## Findings")  # the engineering finding first
+    assert "Pareto-front test points.** The test points that no other" in text
+    assert "2 / C(6, 3) = 0.1" in text  # 3 repetitions: the smallest attainable two-sided U-test p
+    assert "accurate P" in text and "Density error" in text and "Estimator error" in text
     kde = reference.summary.query("metric == 'loglik_test'")["kde_median"].iloc[0]
     assert f"{kde:.2f}" in text
     no_truth = reference.table.assign(true_loglik_test=np.nan, true_loglik_front=np.nan, true_probability=np.nan)
     text = render(summarize(no_truth), no_truth, {**identity, "truth": {"known_density": False}})
     assert "Against the truth" not in text and "true probability" not in text
+
+
+def test_u_test_minimum_p_and_holm():
+    from scipy import stats
+
+    from scenario_risk.study.report import holm, min_u_test_p
+
+    assert min_u_test_p(4, 4) == pytest.approx(2 / 70)  # 0.029: the issue's number
+    assert stats.mannwhitneyu([5, 6, 7, 8], [1, 2, 3, 4]).pvalue == pytest.approx(min_u_test_p(4, 4))
+    p = np.array([0.01, 0.04, 0.03, np.nan, 0.2])
+    # Holm over the 4 finite p: 0.01 <= 0.05/4; next 0.03 > 0.05/3 stops
+    assert holm(p).tolist() == [True, False, False, False, False]
+    assert holm(np.array([0.001, 0.01, 0.02])).tolist() == [True, True, True]
+
+
+def test_fraction_one_is_a_risk_only_unit(data, tmp_path):
+    """At fraction 1 every row fits, there is no test set: NaN log-likelihoods, a risk, the same KDE each time."""
+    X, world = data
+    preset = TINY.with_(fractions=(0.5, 1.0), repetitions=2, flow_group=1)
+    run = run_study(preset, X, tmp_path, world=world, true_probability=world.true_probability,
+                    true_std_error=world.true_std_error, progress=False, workers=1)
+    t = run.table
+    full = t[t.fraction == 1.0]
+    assert (full.n_fit == 150).all() and (full.n_test == 0).all() and (full.n_front == 0).all()
+    assert full[["loglik_test", "loglik_front", "true_loglik_test"]].isna().all().all()
+    assert np.isfinite(full[["probability", "accurate_probability"]]).all().all()
+    assert full.loc[full.estimator == "kde", "kde_bandwidth"].nunique() == 1  # deterministic: one fit
+    s = run.summary
+    assert np.isnan(s[(s.fraction == 1.0) & (s.metric == "loglik_test")]["kde_median"]).all()
+    assert np.isfinite(s[(s.fraction == 1.0) & (s.metric == "accurate_probability")]["kde_median"]).all()
+
+
+def test_accurate_p_columns(reference):
+    t = reference.table
+    assert t["accurate_target_met"].all() and (t["accurate_runs"] > 0).all()
+    assert ((t["accurate_ci_low"] <= t["accurate_probability"]) & (t["accurate_probability"] <= t["accurate_ci_high"])).all()
+    half = (t["accurate_ci_high"] - t["accurate_ci_low"]) / 2
+    assert (half <= 0.3 * t["accurate_probability"]).all()  # TINY's accurate_rel
+
+
+def test_accurate_p_of_a_unit_is_its_own_crude_mc(data, reference):
+    """The table's accurate P is study.accurate on the unit's KDE with the unit's seed (recomputed here)."""
+    from scenario_risk.density.kde import KDE
+    from scenario_risk.study.accurate import accurate_probability, runs_needed
+
+    X, _ = data
+    X = X[:150]
+    row = reference.table.query("fraction_index == 0 and repetition == 1 and estimator == 'kde'").iloc[0]
+    fit, _ = split(150, TINY.fractions[0], int(row["split_seed"]))
+    first = int(min(100_000, max(1000, runs_needed(row["probability"], 0.3) // 2)))
+    a = accurate_probability(KDE().fit(X[fit]), np.random.default_rng(int(row["accurate_seed_kde"])),
+                             rel_half_width=0.3, first_runs=first)
+    assert (a.probability, a.runs) == (row["accurate_probability"], row["accurate_runs"])
+
+
+def test_real_tno_data_at_a_fixed_lateral_speed(tmp_path):
+    from scenario_risk.data import tno
+    from scenario_risk.fixed_lateral_speed import REDUCED_NAMES
+
+    X = tno()[list(REDUCED_NAMES)].to_numpy()
+    preset = TINY.with_(fractions=(0.5,), repetitions=2, flow_group=2, max_rows=None, lateral_speed=1.0,
+                        n_mc=2000, n_critical=40, n_is=2000)
+    run = run_study(preset, X, tmp_path, progress=False, workers=1)
+    t = run.table
+    assert len(t) == 4 and (t.n_data == 297).all()
+    assert np.isfinite(t[["loglik_test", "probability", "accurate_probability"]]).all().all()
+    assert (t["accurate_probability"] > 0).all() and t["true_probability"].isna().all()
+    ident = __import__("json").loads((tmp_path / "study.json").read_text())
+    assert "1 m/s" in ident["data"]["lateral_speed"] and ident["preset"]["lateral_speed"] == 1.0
+    with pytest.raises(InputError, match="3 columns"):
+        run_study(preset, np.c_[X, X[:, :1]], tmp_path / "other", progress=False, workers=1)
 
 
 # -- command line --------------------------------------------------------------------------------------------
@@ -223,6 +316,45 @@ def test_cli_bad_data_exits_2_without_output(tmp_path):
     out = tmp_path / "out"
     assert main(["study", "--preset", "smoke", "--data", str(bad), "--out", str(out), "--quiet"]) == 2
     assert not out.exists()
+
+
+def test_cli_three_column_table_says_what_to_do(tmp_path, capsys):
+    from scenario_risk.cli import main
+    from scenario_risk.data.bundled_set import TNO_CSV
+
+    out = tmp_path / "out"
+    assert main(["study", "--preset", "smoke", "--data", str(TNO_CSV), "--out", str(out), "--quiet"]) == 2
+    err = capsys.readouterr().err
+    assert len(err.strip().splitlines()) == 1 and "--lateral-speed" in err and not out.exists()
+
+
+def test_cli_unreachable_scheduler_fails_fast_in_one_line(tmp_path):
+    out = tmp_path / "out"
+    t = time.perf_counter()
+    r = subprocess.run([sys.executable, "-m", "scenario_risk", "study", "--preset", "smoke", "--quiet", "--out",
+                        str(out), "--scheduler", "tcp://127.0.0.1:1"], capture_output=True, text=True, timeout=120)
+    assert r.returncode == 2 and "tcp://127.0.0.1:1" in r.stderr and "Traceback" not in r.stderr
+    assert len(r.stderr.strip().splitlines()) == 1
+    assert not out.exists()
+    from scenario_risk.study.runner import CONNECT_TIMEOUT_S
+
+    assert time.perf_counter() - t < CONNECT_TIMEOUT_S + 25  # the connect timeout plus start-up, not 30 s of retries
+
+
+@pytest.mark.slow
+def test_cli_ctrl_c_says_how_to_resume(tmp_path):
+    out = tmp_path / "out"
+    cmd = [sys.executable, "-m", "scenario_risk", "study", "--preset", "smoke", "--workers", "1", "--quiet",
+           "--out", str(out)]
+    proc = subprocess.Popen(cmd, stderr=subprocess.PIPE, text=True)
+    deadline = time.time() + 240
+    while time.time() < deadline and not list((out / "units").glob("f*.parquet")):
+        time.sleep(0.05)
+    proc.send_signal(signal.SIGINT)
+    _, err = proc.communicate(timeout=120)
+    saved = len(list((out / "units").glob("f*.parquet")))
+    assert proc.returncode == 130, err
+    assert f"{saved} of 4 units are saved" in err and f"same --out {out}" in err and "Traceback" not in err
 
 
 @pytest.mark.slow
@@ -242,5 +374,5 @@ def test_cli_killed_study_resumes_to_the_same_table(tmp_path):
     subprocess.run(cmd + ["--out", str(tmp_path / "killed")], check=True, timeout=300)
     a = pd.read_parquet(tmp_path / "ref" / "results.parquet")
     b = pd.read_parquet(tmp_path / "killed" / "results.parquet")
-    pd.testing.assert_frame_equal(_comparable(a), _comparable(b))
+    _assert_identical(a, b)
     assert (tmp_path / "killed" / "report.md").exists() and (tmp_path / "killed" / "fig_risk.pdf").exists()

@@ -40,6 +40,41 @@ def load_parameters(path: Path | None, job: str) -> np.ndarray:
         warnings.simplefilter("ignore")
         df = bundled() if path is None else load(path)
     missing = [c for c in PARAM_NAMES if c not in df.columns]
+    if missing == ["lateral_speed"]:  # such as the 297 TNO cut-ins: say what to do
+        raise InputError(f"{path}: no lateral_speed column: {job} simulates cut-ins and needs one; fix one for "
+                         "every cut-in with --lateral-speed V [m/s] (study --preset real-quick runs the shipped TNO "
+                         "cut-ins at 1.0 m/s)")
     if missing:
         raise InputError(f"{path}: missing column {', '.join(missing)}: {job} needs all of {', '.join(PARAM_NAMES)}")
     return df[list(PARAM_NAMES)].to_numpy(dtype=float)
+
+
+def positive_speed(text: str) -> float:
+    """An argparse type for a speed [m/s] > 0 (finite)."""
+    import math
+
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a speed in m/s, got {text!r}") from None
+    if not (math.isfinite(value) and value > 0):
+        raise argparse.ArgumentTypeError(f"expected a positive speed in m/s, got {text!r}")
+    return value
+
+
+def load_reduced(path: Path, lateral_speed: float) -> np.ndarray:
+    """(n, 3) ego_speed, cutin_speed, distance of a table that has no lateral speed, for a problem where the
+    lateral speed is fixed (scenario_risk.fixed_lateral_speed); a table with its own lateral_speed is refused."""
+    from scenario_risk.data import load
+    from scenario_risk.fixed_lateral_speed import REDUCED_NAMES
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        df = load(path)
+    if "lateral_speed" in df.columns:
+        raise InputError(f"{path}: has its own lateral_speed column; --lateral-speed {lateral_speed:g} would "
+                         "override it: leave the option out to use the recorded speeds")
+    missing = [c for c in REDUCED_NAMES if c not in df.columns]
+    if missing:
+        raise InputError(f"{path}: missing column {', '.join(missing)}: needs {', '.join(REDUCED_NAMES)}")
+    return df[list(REDUCED_NAMES)].to_numpy(dtype=float)

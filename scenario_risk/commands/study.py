@@ -8,7 +8,7 @@ import sys
 import time
 from pathlib import Path
 
-from scenario_risk.commands.common import load_parameters, whole_number
+from scenario_risk.commands.common import load_parameters, load_reduced, positive_speed, whole_number
 from scenario_risk.errors import InputError
 
 
@@ -24,8 +24,14 @@ def register(subparsers) -> None:
         "Markdown report. Every finished unit is written at once: rerun with the same --out to resume.",
     )
     p.add_argument("--preset", choices=list(PRESETS), required=True,
-                   help="quick: minutes; paper: the study's 30 x 50 design; smoke: seconds (tests)")
-    p.add_argument("--data", type=Path, default=None, help="parameter table, .csv or .parquet (default: bundled)")
+                   help="quick: minutes; paper: the study's 30 x 50 design; real-quick: quick on the 297 shipped "
+                   "real TNO cut-ins at a fixed lateral speed; smoke: seconds (tests; the first 300 rows)")
+    p.add_argument("--data", type=Path, default=None,
+                   help="parameter table, .csv or .parquet (default: the bundled synthetic set; real-quick: the "
+                   "shipped TNO cut-ins)")
+    p.add_argument("--lateral-speed", type=positive_speed, default=None, metavar="V",
+                   help="fix the lateral speed of every cut-in at V m/s, for tables without one (the densities are "
+                   "then 3-D; P is the collision probability at that lateral speed); real-quick: 1.0")
     p.add_argument("--out", type=Path, default=None, help="study folder (default: study-PRESET)")
     p.add_argument("--scheduler", default=None, metavar="ADDRESS",
                    help="run the units on this dask.distributed scheduler (e.g. tcp://host:8786)")
@@ -59,27 +65,69 @@ def run(args: argparse.Namespace) -> int:
     from scenario_risk.study.figures import write_figures
     from scenario_risk.study.report import write_report
 
+    from scenario_risk.study.results import StudyFolder
+
     preset = get_preset(args.preset)
     if args.seed is not None:
         preset = preset.with_(seed=args.seed)
     if args.flow_group is not None:
         preset = preset.with_(flow_group=args.flow_group)
+    if args.lateral_speed is not None:
+        preset = preset.with_(lateral_speed=args.lateral_speed)
     out = args.out if args.out is not None else Path(f"study-{preset.name}")
     _check_out(out)
-    X = load_parameters(args.data, "the study")  # before anything is written: a bad file leaves no folder behind
+    # before anything is written: a bad file leaves no folder behind
+    data_path = args.data
+    if data_path is None and preset.data == "tno":
+        from scenario_risk.data.bundled_set import TNO_CSV
+
+        data_path = TNO_CSV
+    if preset.lateral_speed is not None:
+        if data_path is None:
+            raise InputError("--lateral-speed: the bundled synthetic set has its own lateral speeds; give --data "
+                             "with a 3-column table (or use --preset real-quick)")
+        X = load_reduced(data_path, preset.lateral_speed)
+    else:
+        X = load_parameters(data_path, "the study")
     world = None
     true_p = true_se = float("nan")
-    if args.truth == "synthetic" or (args.truth == "auto" and args.data is None):
+    if args.truth == "synthetic" or (args.truth == "auto" and data_path is None):
         from scenario_risk.data import SyntheticWorld
 
+        if preset.lateral_speed is not None:
+            raise InputError("--truth synthetic: the synthetic world has its own lateral speeds; it is no truth for "
+                             "a study at a fixed lateral speed")
         world = SyntheticWorld()
         true_p, true_se = world.true_probability, world.true_std_error
-    name = "bundled synthetic cut-ins" if args.data is None else str(args.data)
+    if args.data is None and preset.data == "tno":
+        name = "the 297 real TNO cut-ins (shipped; E. de Gelder, MIT licence)"
+    else:
+        name = "bundled synthetic cut-ins" if data_path is None else str(data_path)
+    scheduler = args.scheduler
+    if scheduler is not None:
+        from scenario_risk.study.runner import connect
+
+        scheduler = connect(scheduler)  # before work starts: an unreachable address fails in seconds
+    if preset.max_rows is not None and X.shape[0] > preset.max_rows:
+        print(f"study {preset.name}: using the first {preset.max_rows} of the {X.shape[0]} rows (the preset's "
+              "max_rows; --preset quick uses them all)", file=sys.stderr)
+    if preset.lateral_speed is not None:
+        print(f"study {preset.name}: lateral speed fixed at {preset.lateral_speed:g} m/s for every cut-in (the data "
+              "have none); the densities are over ego_speed, cutin_speed, distance", file=sys.stderr)
 
     start = time.perf_counter()
-    result = run_study(preset, X, out, world=world, true_probability=true_p, true_std_error=true_se,
-                       data_name=name, workers=args.workers, scheduler=args.scheduler,
-                       progress=not args.quiet, max_units=0 if args.report_only else args.max_units)
+    try:
+        result = run_study(preset, X, out, world=world, true_probability=true_p, true_std_error=true_se,
+                           data_name=name, workers=args.workers, scheduler=scheduler,
+                           progress=not args.quiet, max_units=0 if args.report_only else args.max_units)
+    except KeyboardInterrupt:
+        saved = len(StudyFolder(out).done()) if (out / "units").is_dir() else 0
+        print(f"study {preset.name}: interrupted; {saved} of {preset.n_units} units are saved in {out}; rerun the "
+              f"same command (same --out {out}) to resume from there", file=sys.stderr)
+        return 130
+    finally:
+        if scheduler is not None and not isinstance(scheduler, str):
+            scheduler.close()
     done = result.skipped + result.ran
     if result.table is None:
         print(f"study {preset.name}: no unit finished; rerun with --out {out} to resume", file=sys.stderr)

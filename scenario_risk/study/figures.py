@@ -1,7 +1,10 @@
 """The study's three figures, in the style of the paper: median line, IQR band, log-scaled fraction axis.
 
 KDE red, NF blue, the truth (where the density is known) black. Fractions where the Mann-Whitney U test
-separates the two estimators (p < 0.05) are marked with a small black triangle at the bottom.
+separates the two estimators (p < 0.05, uncorrected) are marked with a small black triangle at the bottom. The
+risk figure shows, per estimator, the paper-procedure estimate (solid line, IQR band) and the accurate P under the
+same fitted densities (dashed): the gap between them is the estimator's error, the gap from the dashed line to the
+truth the density's. Legends sit outside the axes, so that no data hide behind them.
 """
 
 from __future__ import annotations
@@ -11,7 +14,6 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from scenario_risk.study.results import METRICS
 
 __all__ = ["FIGURES", "plot_metric", "write_figures"]
 
@@ -20,9 +22,9 @@ LABELS = {"kde": "KDE", "nf": "NF"}
 FIGURES = {
     "loglik_test": ("fig_loglik_test", "Mean log-likelihood of the test set [nats]", False),
     "loglik_front": ("fig_loglik_front", "Mean log-likelihood, Pareto-front test points [nats]", False),
-    "probability": ("fig_risk", "Estimated collision probability", True),
+    "probability": ("fig_risk", "Collision probability per cut-in", True),
 }
-"""metric -> (file stem, y label, log y axis)."""
+"""metric -> (file stem, y label, log y axis); the risk figure also draws `accurate_probability`."""
 
 ALPHA = 0.05
 
@@ -38,14 +40,22 @@ def plot_metric(summary: pd.DataFrame, metric: str, ax=None):
     if ax is None:
         _, ax = plt.subplots(figsize=(6.4, 4.2))
     s = summary[summary["metric"] == metric].sort_values("fraction")
+    s = s[np.isfinite(s[["kde_median", "nf_median"]].to_numpy(dtype=float)).any(axis=1)]  # e.g. no test set at 1.0
     x = s["fraction"].to_numpy()
+    risk = metric == "probability"
+    acc = summary[summary["metric"] == "accurate_probability"].set_index("fraction") if risk else None
     for est in ("kde", "nf"):
         med = s[f"{est}_median"].to_numpy(dtype=float)
         if not np.isfinite(med).any():
             continue
+        what = "paper procedure" if risk else "median"
         ax.fill_between(x, s[f"{est}_q25"], s[f"{est}_q75"], color=COLORS[est], alpha=0.25, linewidth=0,
                         label=f"{LABELS[est]} IQR")
-        ax.plot(x, med, color=COLORS[est], marker="o", markersize=3, linewidth=1.5, label=f"{LABELS[est]} median")
+        ax.plot(x, med, color=COLORS[est], marker="o", markersize=3, linewidth=1.5, label=f"{LABELS[est]} {what}")
+        if acc is not None and f"{est}_median" in acc and np.isfinite(acc[f"{est}_median"]).any():
+            a = acc.reindex(x)[f"{est}_median"].to_numpy(dtype=float)
+            ax.plot(x, a, color=COLORS[est], linestyle="--", marker="s", markersize=3, linewidth=1.2,
+                    label=f"{LABELS[est]} accurate P, same density")
     truth = s["truth_median"].to_numpy(dtype=float)
     if np.isfinite(truth).any():
         ax.plot(x, truth, color="black", linewidth=1.5, label="truth" if metric == "probability"
@@ -58,14 +68,14 @@ def plot_metric(summary: pd.DataFrame, metric: str, ax=None):
         ax.plot(x[sig], np.full(sig.sum(), 0.03), transform=ax.get_xaxis_transform(), linestyle="none",
                 marker="^", color="black", markersize=4, label=f"U test p < {ALPHA}")
     ax.set_xscale("log")
-    ticks = [t for t in (0.1, 0.15, 0.2, 0.3, 0.4, 0.6, 0.9) if x.min() * 0.95 <= t <= x.max() * 1.05]
+    ticks = [t for t in (0.1, 0.15, 0.2, 0.3, 0.4, 0.6, 1.0) if x.min() * 0.95 <= t <= x.max() * 1.05]
     ax.xaxis.set_major_locator(FixedLocator(ticks or list(x)))
     ax.xaxis.set_minor_locator(NullLocator())
     ax.xaxis.set_major_formatter(FuncFormatter(lambda v, _: f"{100 * v:.0f} %"))
     ax.set_xlabel("Fraction of the data used for fitting")
     ax.set_ylabel(ylabel)
     ax.grid(True, which="major", alpha=0.3)
-    ax.legend(fontsize=8, loc="best")
+    ax.legend(fontsize=8, loc="upper left", bbox_to_anchor=(1.02, 1.0), borderaxespad=0.0, frameon=False)
     return ax
 
 
@@ -79,15 +89,14 @@ def write_figures(summary: pd.DataFrame, out: str | Path, title: str = "") -> di
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     paths = {}
-    for metric in METRICS:
-        stem = FIGURES[metric][0]
-        fig, ax = plt.subplots(figsize=(6.4, 4.2))
+    for metric, (stem, _, _) in FIGURES.items():
+        fig, ax = plt.subplots(figsize=(8.6, 4.2))
         plot_metric(summary, metric, ax)
         if title:
             ax.set_title(title, fontsize=9)
         fig.tight_layout()
         paths[metric] = [out / f"{stem}.png", out / f"{stem}.pdf"]
-        fig.savefig(paths[metric][0], dpi=150)
-        fig.savefig(paths[metric][1])
+        fig.savefig(paths[metric][0], dpi=150, bbox_inches="tight")  # "tight": the legend beside the axes too
+        fig.savefig(paths[metric][1], bbox_inches="tight")
         plt.close(fig)
     return paths

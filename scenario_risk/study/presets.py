@@ -22,21 +22,27 @@ _FLOW_FIELDS = ("n_layers", "hidden_factor", "n_blocks", "dropout", "bn_momentum
                 "max_iter", "patience", "n_init", "dtype")
 
 
-def paper_fractions(n: int = 30, low: float = 0.1, high: float = 0.9237) -> tuple[float, ...]:
-    """n log-spaced fractions from low to high (the paper: 30 values, ratio 1.0826)."""
-    return tuple(float(f) for f in np.geomspace(low, high, n))
+def paper_fractions(n: int = 30) -> tuple[float, ...]:
+    """The paper's fractions: logspace(-1, 0, n), i.e. 0.1 x 1.08264^k for n = 30, from 0.1 to 1.0.
+
+    The log-likelihood metrics exist for the 29 below 1.0 (at 1.0 there is no test set); the risk for all 30."""
+    return tuple(float(f) for f in np.logspace(-1.0, 0.0, n))
 
 
 @dataclass(frozen=True)
 class Preset:
     """One study configuration.
 
-    fractions: shares of the data used for fitting (0 < f < 1), in increasing order; repetitions: random splits
-    per fraction; n_mc, n_critical, n_is: the risk budget (crude MC runs, critical runs, IS runs); method: the
+    fractions: shares of the data used for fitting (0 < f <= 1), in increasing order; at f = 1 every row fits
+    and the unit scores the risk only (no test set); repetitions: random splits per fraction; n_mc, n_critical, n_is: the risk budget (crude MC runs, critical runs, IS runs); method: the
     Assessor's method; flow: overrides of the flow protocol (FlowSettings field -> value; empty: the study's
     exact protocol); flow_group: repetitions whose flows train together in one batched run (part of the
     identity: the batch shares one dropout stream); seed: the study seed every unit seed derives from;
-    max_rows: use at most this many data rows (the first ones; None: all).
+    max_rows: use at most this many data rows (the first ones; None: all; the command says when it cuts);
+    accurate_rel: the relative 95 % half-width of the accurate P (crude MC under the same fitted density, beside
+    every paper-procedure estimate; None: not computed); data: "given" (the --data table or the bundled set) or
+    "tno" (the shipped 297 real TNO cut-ins); lateral_speed: a lateral speed [m/s] fixed for every cut-in, for
+    3-column tables that have none (None: the table's own column).
     """
 
     name: str
@@ -51,11 +57,14 @@ class Preset:
     seed: int = 0
     max_rows: int | None = None
     estimators: tuple[str, ...] = field(default=ESTIMATORS)
+    accurate_rel: float | None = 0.03
+    data: str = "given"
+    lateral_speed: float | None = None
 
     def __post_init__(self) -> None:
         f = np.asarray(self.fractions, dtype=float)
-        if f.ndim != 1 or f.size == 0 or not np.all((f > 0) & (f < 1)) or np.any(np.diff(f) <= 0):
-            raise InputError(f"preset {self.name}: fractions must be increasing values in (0, 1), got {self.fractions}")
+        if f.ndim != 1 or f.size == 0 or not np.all((f > 0) & (f <= 1)) or np.any(np.diff(f) <= 0):
+            raise InputError(f"preset {self.name}: fractions must be increasing values in (0, 1], got {self.fractions}")
         for name in ("repetitions", "n_mc", "n_critical", "n_is", "flow_group"):
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < 1:
@@ -72,6 +81,13 @@ class Preset:
             raise InputError(f"preset {self.name}: estimators must be among {ESTIMATORS}, got {self.estimators}")
         if self.max_rows is not None and self.max_rows < 10:
             raise InputError(f"preset {self.name}: max_rows must be >= 10, got {self.max_rows}")
+        if self.accurate_rel is not None and not 0.0 < self.accurate_rel < 1.0:
+            raise InputError(f"preset {self.name}: accurate_rel must be in (0, 1), got {self.accurate_rel!r}")
+        if self.data not in ("given", "tno"):
+            raise InputError(f"preset {self.name}: data must be 'given' or 'tno', got {self.data!r}")
+        if self.lateral_speed is not None and not (np.isfinite(self.lateral_speed) and self.lateral_speed > 0):
+            raise InputError(f"preset {self.name}: lateral_speed must be a positive speed [m/s], got "
+                             f"{self.lateral_speed!r}")
 
     @property
     def n_units(self) -> int:
@@ -96,18 +112,19 @@ class Preset:
         return replace(self, **changes)
 
 
+_QUICK_FRACTIONS = tuple(paper_fractions()[i] for i in (0, 7, 14, 22, 29))  # 10 %, 18 %, 30 %, 59 %, 100 %
+
 PRESETS: dict[str, Preset] = {
     # The paper's design: 30 x 50 units, the exact flow protocol, N_MC = N_IS = 10 000, N_C = 200; the flows of
     # ten repetitions go to one fit_flows call (one compiled-kernel load and one thread pool for 40 members).
     "paper": Preset(name="paper", fractions=paper_fractions(), repetitions=50, flow_group=10),
-    # A few minutes on two cores: five of the paper's fractions, four repetitions, the exact flow protocol and
-    # the full risk budget.
-    "quick": Preset(
-        name="quick",
-        fractions=tuple(paper_fractions()[i] for i in (0, 7, 14, 22, 29)),
-        repetitions=4,
-        flow_group=2,
-    ),
+    # Minutes on two cores: five of the paper's fractions (the last one 100 %: risk only), four repetitions, the
+    # exact flow protocol and the full risk budget.
+    "quick": Preset(name="quick", fractions=_QUICK_FRACTIONS, repetitions=4, flow_group=2),
+    # The same on the 297 real TNO cut-ins, which have no lateral speed: every cut-in gets 1.0 m/s (a 3.5 m lane
+    # change in 3.5 s; change it with --lateral-speed); the densities are 3-D (ego, cut-in speed, gap).
+    "real-quick": Preset(name="real-quick", fractions=_QUICK_FRACTIONS, repetitions=4, flow_group=2, data="tno",
+                         lateral_speed=1.0),
     # Seconds: for tests and for trying the machinery.
     "smoke": Preset(
         name="smoke",
@@ -118,6 +135,7 @@ PRESETS: dict[str, Preset] = {
         n_is=400,
         flow=(("n_init", 1), ("max_iter", 20), ("patience", 5)),
         max_rows=300,
+        accurate_rel=0.3,
     ),
 }
 

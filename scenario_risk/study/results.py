@@ -20,16 +20,21 @@ from scenario_risk.errors import InputError
 from scenario_risk.study import metrics
 from scenario_risk.study.units import Unit
 
-__all__ = ["StudyFolder", "METRICS", "TIMING_COLUMNS", "summarize", "fingerprint"]
+__all__ = ["StudyFolder", "METRICS", "STD_ERRORS", "TIMING_COLUMNS", "summarize", "fingerprint"]
 
 METRICS = {
     "loglik_test": ("true_loglik_test", "mean held-out log-likelihood [nats]"),
     "loglik_front": ("true_loglik_front", "mean log-likelihood on the Pareto-front test points [nats]"),
-    "probability": ("true_probability", "collision probability"),
+    "probability": ("true_probability", "collision probability, the paper's procedure (MC + one IS stage)"),
+    "accurate_probability": ("true_probability", "collision probability under the same fitted density, crude MC "
+                             "to a 3 % relative half-width"),
 }
 """metric column -> (truth column, description)."""
 
-TIMING_COLUMNS = ("fit_s", "loglik_s", "risk_s")
+STD_ERRORS = {"probability": "std_error", "accurate_probability": "accurate_std_error"}
+"""metric column -> its per-unit standard-error column (summarised as the median over repetitions)."""
+
+TIMING_COLUMNS = ("fit_s", "loglik_s", "risk_s", "accurate_s", "accurate_sample_s")
 """Measured wall times [s]: the only columns that differ between two runs of the same study."""
 
 SORT = ["fraction_index", "repetition", "estimator"]
@@ -55,6 +60,21 @@ def _atomic_parquet(df: pd.DataFrame, path: Path) -> None:
     os.replace(tmp, path)
 
 
+def _differences(old, new, prefix: str = "") -> list[tuple[str, object, object]]:
+    """(dotted key, old value, new value) for every leaf where two JSON objects differ."""
+    if isinstance(old, dict) and isinstance(new, dict):
+        out = []
+        for k in sorted(set(old) | set(new), key=str):
+            out += _differences(old.get(k), new.get(k), f"{prefix}{k}.")
+        return out
+    return [] if old == new else [(prefix.rstrip("."), old, new)]
+
+
+def _short(value) -> str:
+    text = json.dumps(value)
+    return text if len(text) <= 40 else text[:37] + "..."
+
+
 class StudyFolder:
     """The files of one study under `root` (see the module docstring)."""
 
@@ -66,14 +86,19 @@ class StudyFolder:
         self.summary = self.root / "summary.parquet"
 
     def open(self, identity: dict) -> None:
-        """Create the folder, or check that an existing one holds the same study (else InputError)."""
+        """Create the folder, or check that an existing one holds the same study (else InputError naming every
+        differing field, e.g. "preset.seed: 0 there, 5 here"). Removes the temporary files an interrupted run left
+        in units/ (a unit file is renamed into place only when complete, so a leftover is never a result)."""
         if self.manifest.exists():
             old = json.loads(self.manifest.read_text())
-            if old != json.loads(json.dumps(identity)):
-                diff = sorted(k for k in set(old) | set(identity) if old.get(k) != json.loads(json.dumps(identity.get(k))))
-                raise InputError(f"{self.root}: holds a different study (differs in: {', '.join(diff)}); "
-                                 "choose another --out")
+            new = json.loads(json.dumps(identity))
+            if old != new:
+                diff = "; ".join(f"{k}: {_short(a)} there, {_short(b)} here" for k, a, b in _differences(old, new))
+                raise InputError(f"{self.root}: holds a different study ({diff}); choose another --out, or run the "
+                                 "same settings to resume")
         self.units_dir.mkdir(parents=True, exist_ok=True)
+        for leftover in self.units_dir.glob(".*.tmp"):
+            leftover.unlink(missing_ok=True)
         if not self.manifest.exists():
             _atomic_write_bytes(self.manifest, json.dumps(identity, indent=2).encode())
 
@@ -103,8 +128,9 @@ class StudyFolder:
 
 
 def summarize(df: pd.DataFrame) -> pd.DataFrame:
-    """Per fraction and metric: median, q25, q75 and count per estimator, the truth's median, and the two-sided
-    Mann-Whitney U p-value between KDE and NF (NaN when one of them is missing)."""
+    """Per fraction and metric: median, q25, q75 and count per estimator (and for the probabilities the median
+    standard error, `{est}_se_median`), the truth's median, and the two-sided Mann-Whitney U p-value between KDE
+    and NF (NaN when one of them is missing, e.g. the log-likelihoods at fraction 1, which has no test set)."""
     rows = []
     for (fi, frac), g in df.groupby(["fraction_index", "fraction"], sort=True):
         for metric, (truth, _) in METRICS.items():
@@ -114,6 +140,10 @@ def summarize(df: pd.DataFrame) -> pd.DataFrame:
                 v = v[np.isfinite(v)]
                 q = np.quantile(v, [0.25, 0.5, 0.75]) if v.size else [np.nan] * 3
                 row.update({f"{est}_median": q[1], f"{est}_q25": q[0], f"{est}_q75": q[2], f"{est}_n": v.size})
+                se = g.loc[g["estimator"] == est, STD_ERRORS[metric]].to_numpy(dtype=float) \
+                    if metric in STD_ERRORS and STD_ERRORS[metric] in g else np.zeros(0)
+                se = se[np.isfinite(se)]
+                row[f"{est}_se_median"] = float(np.median(se)) if se.size else np.nan
             t = g[truth].to_numpy(dtype=float)
             row["truth_median"] = float(np.nanmedian(t)) if np.isfinite(t).any() else np.nan
             row["p_value"] = metrics.mann_whitney(g.loc[g["estimator"] == "kde", metric],

@@ -18,11 +18,30 @@ from dataclasses import dataclass
 import numpy as np
 import pandas as pd
 
+from scenario_risk.errors import InputError
 from scenario_risk.study.presets import Preset
 from scenario_risk.study.results import StudyFolder, fingerprint, summarize
 from scenario_risk.study.units import Context, Task, plan, run_task
 
-__all__ = ["StudyRun", "pending", "execute", "run_study"]
+__all__ = ["StudyRun", "connect", "pending", "execute", "run_study"]
+
+CONNECT_TIMEOUT_S = 5.0
+"""How long to wait for a Dask scheduler before giving up with one clear error."""
+
+
+def connect(address: str, timeout_s: float = CONNECT_TIMEOUT_S):
+    """A distributed.Client for the scheduler at `address`, or InputError (one line) when it cannot be reached
+    within timeout_s seconds."""
+    import distributed
+
+    from scenario_risk.errors import InputError
+
+    try:
+        return distributed.Client(address, timeout=timeout_s)
+    except (OSError, TimeoutError, ValueError) as exc:
+        reason = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
+        raise InputError(f"--scheduler {address}: no Dask scheduler reachable within {timeout_s:g} s ({reason})") \
+            from None
 
 
 @dataclass(frozen=True)
@@ -54,23 +73,50 @@ def pending(tasks: list[Task], done: set) -> list[tuple[Task, frozenset[int]]]:
 # -- local worker processes: the context travels once per worker, through the initializer
 
 _CONTEXT: Context | None = None
+_STATUS = None  # the worker's queue of status lines for the parent's progress display
 
 
-def _init_worker(context: Context) -> None:
-    global _CONTEXT
-    _CONTEXT = context
+def _init_worker(context: Context, status=None) -> None:
+    global _CONTEXT, _STATUS
+    _CONTEXT, _STATUS = context, status
     os.environ.setdefault("OMP_NUM_THREADS", "1")
 
 
+def _say(text: str) -> None:
+    if _STATUS is not None:
+        try:
+            _STATUS.put_nowait((os.getpid(), text, time.time()))
+        except Exception:  # a full or closed queue costs a status line, never a unit
+            pass
+
+
 def _run_in_worker(task: Task, skip: frozenset[int]):
-    return run_task(task, _CONTEXT, skip)
+    return run_task(task, _CONTEXT, skip, report=_say)
 
 
 def _progress(total: int, initial: int, enabled: bool):
     from tqdm.auto import tqdm
 
-    return tqdm(total=total, initial=initial, unit="unit", desc="study", disable=not enabled, smoothing=0.1,
-                dynamic_ncols=True)
+    # disable=None: tqdm's own rule, no bar when stderr is not a terminal
+    return tqdm(total=total, initial=initial, unit="unit", desc="study", disable=None if enabled else True,
+                smoothing=0.1, dynamic_ncols=True)
+
+
+class _Status:
+    """What each worker does now (its latest status line and since when), shown as the bar's postfix: the
+    flow fits of a task take minutes without a unit finishing."""
+
+    def __init__(self, bar) -> None:
+        self.bar, self.now = bar, {}
+
+    def __call__(self, text: str, who=0, since: float | None = None) -> None:
+        self.now[who] = (text, time.time() if since is None else since)
+        self.show()
+
+    def show(self) -> None:
+        t = time.time()
+        self.bar.set_postfix_str("; ".join(f"{text} ({t - t0:.0f} s)" for text, t0 in self.now.values()),
+                                 refresh=True)
 
 
 def execute(
@@ -94,6 +140,7 @@ def execute(
     skipped = sum(1 for t in tasks for u in t.units if u in done)
     ran = 0
     bar = _progress(total, skipped, progress)
+    status = _Status(bar)
 
     def record(results) -> bool:
         nonlocal ran
@@ -112,26 +159,43 @@ def execute(
             _execute_dask(context, todo, scheduler, record)
         elif workers <= 1:
             for task, skip in todo:
-                if record(run_task(task, context, skip)):
+                if record(run_task(task, context, skip, report=status)):
                     break
         else:
-            _execute_pool(context, todo, workers, record)
+            _execute_pool(context, todo, workers, record, status)
     finally:
         bar.close()
     return skipped, ran
 
 
-def _execute_pool(context, todo, workers, record) -> None:
+def _drain(queue, status) -> None:
+    import queue as queue_mod
+
+    while True:
+        try:
+            who, text, since = queue.get_nowait()
+        except (queue_mod.Empty, OSError, ValueError, EOFError):
+            return
+        status(text, who, since)
+
+
+def _execute_pool(context, todo, workers, record, status) -> None:
     # spawn, not fork: the parent may already run OpenMP threads (torch, numba), which a fork would break
-    pool = cf.ProcessPoolExecutor(max_workers=min(workers, len(todo)), mp_context=mp.get_context("spawn"),
-                                  initializer=_init_worker, initargs=(context,))
+    ctx = mp.get_context("spawn")
+    queue = ctx.Queue()
+    pool = cf.ProcessPoolExecutor(max_workers=min(workers, len(todo)), mp_context=ctx,
+                                  initializer=_init_worker, initargs=(context, queue))
     stopped = False
     try:
-        futures = [pool.submit(_run_in_worker, task, skip) for task, skip in todo]
-        for fut in cf.as_completed(futures):
-            if record(fut.result()):
-                stopped = True
-                break
+        futures = set(pool.submit(_run_in_worker, task, skip) for task, skip in todo)
+        while futures and not stopped:
+            finished, futures = cf.wait(futures, timeout=1.0, return_when=cf.FIRST_COMPLETED)
+            _drain(queue, status)
+            status.show()
+            for fut in finished:
+                if record(fut.result()):
+                    stopped = True
+                    break
     except BaseException:
         stopped = True
         raise
@@ -149,7 +213,7 @@ def _execute_dask(context, todo, scheduler, record) -> None:
     import distributed
 
     own = not isinstance(scheduler, distributed.Client)
-    client = distributed.Client(scheduler) if own else scheduler
+    client = connect(scheduler) if own else scheduler
     try:
         [ctx] = client.scatter([context], broadcast=True)
         futures = [client.submit(run_task, task, ctx, skip, pure=False) for task, skip in todo]
@@ -184,13 +248,22 @@ def run_study(
     collision probability where known. Figures and report: `scenario_risk.study.figures` / `.report`.
     """
     X = np.ascontiguousarray(X, dtype=np.float64)
+    rows_in_file = int(X.shape[0])
     if preset.max_rows is not None:
         X = X[: preset.max_rows]
+    lateral = None
+    if preset.lateral_speed is not None:
+        from scenario_risk.fixed_lateral_speed import REDUCED_NAMES, FixedLateralSpeed
+
+        if X.shape[1] != len(REDUCED_NAMES):
+            raise InputError(f"preset {preset.name}: a fixed lateral speed needs the {len(REDUCED_NAMES)} columns "
+                             f"{', '.join(REDUCED_NAMES)}, got {X.shape[1]}")
+        lateral = FixedLateralSpeed(preset.lateral_speed).describe()
     context = Context(X=X, preset=preset, world=world, true_probability=float(true_probability),
                       true_std_error=float(true_std_error))
     folder = StudyFolder(out)
     identity = {"preset": preset.identity(), "data": {"name": data_name, "rows": int(X.shape[0]),
-                "sha256": fingerprint(X)}, "truth": {"known_density": world is not None,
+                "rows_in_file": rows_in_file, "sha256": fingerprint(X), "lateral_speed": lateral}, "truth": {"known_density": world is not None,
                 "true_probability": None if math.isnan(true_probability) else float(true_probability)}}
     folder.open(identity)
     start = time.perf_counter()

@@ -23,7 +23,7 @@ from scenario_risk.study.presets import Preset
 __all__ = ["Unit", "Task", "Context", "unit_seeds", "split", "plan", "run_task"]
 
 # Purposes of the derived seeds (the last SeedSequence word).
-_SPLIT, _FLOW, _RISK = 0, 1, 2
+_SPLIT, _FLOW, _RISK, _ACCURATE = 0, 1, 2, 3
 
 
 @dataclass(frozen=True, order=True)
@@ -70,20 +70,25 @@ def _seed(study_seed: int, unit: Unit, purpose: int, extra: int = 0) -> int:
 
 
 def unit_seeds(study_seed: int, unit: Unit) -> dict[str, int]:
-    """The unit's seeds: split, flow (initialisation, permutations, dropout), risk per estimator."""
+    """The unit's seeds: split, flow (initialisation, permutations, dropout), risk and accurate P per estimator."""
     return {
         "split_seed": _seed(study_seed, unit, _SPLIT),
         "flow_seed": _seed(study_seed, unit, _FLOW),
         "risk_seed_kde": _seed(study_seed, unit, _RISK, 0),
         "risk_seed_nf": _seed(study_seed, unit, _RISK, 1),
+        "accurate_seed_kde": _seed(study_seed, unit, _ACCURATE, 0),
+        "accurate_seed_nf": _seed(study_seed, unit, _ACCURATE, 1),
     }
 
 
 def split(n: int, fraction: float, seed: int, d: int = 4) -> tuple[np.ndarray, np.ndarray]:
     """A random split of n rows without replacement: (fit indices, test indices), round(fraction n) fit rows.
 
-    The fit part has at least d + 2 (and 5) rows, the test part at least one.
+    The fit part has at least d + 2 (and 5) rows; the test part at least one below fraction 1, none at 1
+    (every row fits: a risk-only unit).
     """
+    if fraction >= 1.0:
+        return np.arange(n), np.arange(0)
     n_fit = int(min(max(round(fraction * n), d + 2, 5), n - 1))
     perm = np.random.default_rng(seed).permutation(n)
     return np.sort(perm[:n_fit]), np.sort(perm[n_fit:])
@@ -100,19 +105,60 @@ _RISK_FIELDS = ("probability", "std_error", "ci_low", "ci_high", "collisions_mc"
                 "tries_is", "ess", "reliable")  # of RiskEstimate.to_dict(), per unit
 
 
+def _problem(preset: Preset) -> tuple:
+    """(simulator, valid) of the study's cut-in: None, None for the 4-parameter cut-in, the reduced 3-D problem
+    when the preset fixes the lateral speed."""
+    if preset.lateral_speed is None:
+        return None, None
+    from scenario_risk.fixed_lateral_speed import FixedLateralSpeed
+
+    fixed = FixedLateralSpeed(preset.lateral_speed)
+    return fixed.simulate, fixed.valid
+
+
 def _risk(density, preset: Preset, seed: int) -> dict:
     from scenario_risk.assessor import Assessor
 
+    simulate, valid = _problem(preset)
+    assessor = Assessor() if simulate is None else Assessor(simulator=simulate, valid=valid)
     t = time.perf_counter()
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
-        est = Assessor().estimate(density, method=preset.method, n_mc=preset.n_mc, n_critical=preset.n_critical,
-                                  n_is=preset.n_is, seed=seed)
+        est = assessor.estimate(density, method=preset.method, n_mc=preset.n_mc, n_critical=preset.n_critical,
+                                n_is=preset.n_is, seed=seed)
     summary = est.to_dict()
     return {**{k: summary[k] for k in _RISK_FIELDS}, "risk_warnings": len(caught), "risk_s": time.perf_counter() - t}
 
 
+_ACCURATE_NAN = {"accurate_probability": math.nan, "accurate_std_error": math.nan, "accurate_ci_low": math.nan,
+                 "accurate_ci_high": math.nan, "accurate_runs": 0, "accurate_target_met": False,
+                 "accurate_sample_s": math.nan, "accurate_s": math.nan}
+
+
+def _accurate(density, preset: Preset, seed: int, paper_p: float) -> dict:
+    """The collision probability under the same density by crude MC to preset.accurate_rel (study.accurate).
+
+    paper_p (the paper-procedure estimate) only sizes the first chunk (half the runs it would need), so that a
+    large P does not pay for a fixed first chunk; the stopping rule is the crude MC's own."""
+    if preset.accurate_rel is None:
+        return dict(_ACCURATE_NAN)
+    from scenario_risk.study.accurate import accurate_probability, runs_needed
+
+    simulate, valid = _problem(preset)
+    first = 100_000
+    if math.isfinite(paper_p) and 0.0 < paper_p < 1.0:
+        first = int(min(first, max(1000, runs_needed(paper_p, preset.accurate_rel) // 2)))
+    t = time.perf_counter()
+    a = accurate_probability(density, np.random.default_rng(seed), simulate=simulate, valid=valid,
+                             rel_half_width=preset.accurate_rel, first_runs=first)
+    return {"accurate_probability": a.probability, "accurate_std_error": a.std_error, "accurate_ci_low": a.ci[0],
+            "accurate_ci_high": a.ci[1], "accurate_runs": a.runs, "accurate_target_met": a.target_met,
+            "accurate_sample_s": a.sample_s, "accurate_s": time.perf_counter() - t}
+
+
 def _score(density, X_test: np.ndarray, front: np.ndarray) -> dict:
+    if X_test.shape[0] == 0:  # fraction 1: no test set, a risk-only unit
+        return {"loglik_test": math.nan, "loglik_front": math.nan, "loglik_s": 0.0}
     t = time.perf_counter()
     lp = np.asarray(density.log_prob(X_test), dtype=float)
     return {
@@ -122,12 +168,16 @@ def _score(density, X_test: np.ndarray, front: np.ndarray) -> dict:
     }
 
 
-def run_task(task: Task, context: Context, skip: frozenset[int] = frozenset()) -> list[tuple[Unit, pd.DataFrame]]:
+def run_task(task: Task, context: Context, skip: frozenset[int] = frozenset(),
+             report=None) -> list[tuple[Unit, pd.DataFrame]]:
     """Run the units of `task` whose repetition is not in `skip`: [(unit, rows)], one row per estimator.
 
     Pure apart from the clock: the rows depend only on (context, unit) and on the task's block; timings (the
-    `*_s` columns) are measured.
+    `*_s` columns) are measured. report: None or a callable taking one short status line (what the task does now,
+    for the progress display).
     """
+    say = report if report is not None else (lambda text: None)
+    name = f"f{task.fraction_index:02d} r{task.repetitions[0]}-{task.repetitions[-1]}"
     import torch
 
     from scenario_risk.density.flow import fit_flows
@@ -150,6 +200,7 @@ def run_task(task: Task, context: Context, skip: frozenset[int] = frozenset()) -
 
     flows, flow_s = [None] * len(units), math.nan
     if "nf" in preset.estimators:
+        say(f"{name}: fitting {len(units)} x {preset.flow_settings().n_init} flow members")
         t = time.perf_counter()
         flows = fit_flows([X[fit] for fit, _ in splits], [s["flow_seed"] for s in seeds],
                           settings=preset.flow_settings())
@@ -159,7 +210,7 @@ def run_task(task: Task, context: Context, skip: frozenset[int] = frozenset()) -
     for i in todo:
         unit, s, (fit, test) = units[i], seeds[i], splits[i]
         X_test = X[test]
-        front = metrics.pareto_front(X_test)
+        front = metrics.pareto_front(X_test) if test.size else np.zeros(0, dtype=bool)
         common = {
             "study_seed": preset.seed,
             "fraction_index": unit.fraction_index,
@@ -175,13 +226,14 @@ def run_task(task: Task, context: Context, skip: frozenset[int] = frozenset()) -
             "true_probability": context.true_probability,
             "true_std_error": context.true_std_error,
         }
-        if context.world is not None:
+        if context.world is not None and test.size:
             lp_true = np.asarray(context.world.log_prob(X_test), dtype=float)
             common["true_loglik_test"] = metrics.mean_log_likelihood(lp_true)
             common["true_loglik_front"] = metrics.mean_log_likelihood(lp_true[front])
         rows = []
-        for name in preset.estimators:
-            if name == "kde":
+        say(f"{name}: risk of repetition {unit.repetition}")
+        for name_ in preset.estimators:
+            if name_ == "kde":
                 t = time.perf_counter()
                 density = KDE().fit(X[fit])
                 row = {"fit_s": time.perf_counter() - t, "flow_batch": 0,
@@ -191,8 +243,9 @@ def run_task(task: Task, context: Context, skip: frozenset[int] = frozenset()) -
                 density = flows[i]
                 row = {"fit_s": flow_s, "flow_batch": len(units), "kde_bandwidth": math.nan,
                        "nf_iterations": int(density.n_iter_), "nf_val_loglik": float(density.val_log_likelihood_)}
-            row = {**common, "estimator": name, **row, **_score(density, X_test, front),
-                   **_risk(density, preset, s[f"risk_seed_{name}"])}
+            risk = _risk(density, preset, s[f"risk_seed_{name_}"])
+            row = {**common, "estimator": name_, **row, **_score(density, X_test, front), **risk,
+                   **_accurate(density, preset, s[f"accurate_seed_{name_}"], risk["probability"])}
             rows.append(row)
         out.append((unit, pd.DataFrame(rows)))
     return out
