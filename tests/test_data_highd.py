@@ -13,7 +13,7 @@ from scenario_risk.cli import main
 from scenario_risk.data import load
 from scenario_risk.data.highd import extract_highd
 from scenario_risk.data.highd_format import write_recording
-from scenario_risk.data.highd_scripted import LOWER, UPPER, scripted_recording
+from helpers.highd_scripted import LOWER, UPPER, scripted_recording
 from scenario_risk.errors import InputError
 
 TOL = {"ego_speed": 0.1, "cutin_speed": 0.1, "lateral_speed": 0.05, "distance": 0.2}

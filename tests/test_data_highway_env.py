@@ -9,7 +9,7 @@ import pytest
 from envs.params import PARAM_NAMES, is_valid
 from scenario_risk.cli import main
 from scenario_risk.data import load
-from scenario_risk.data import highway_env_highd as he
+from helpers import highway_env_highd as he
 from scenario_risk.data.highd import extract_highd, read_recording
 from scenario_risk.data.highd_format import write_recording
 
