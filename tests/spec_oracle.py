@@ -1,4 +1,4 @@
-"""A plain-Python transcription of ../shared/docs/scenario.md, written apart from `envs`: the tests' oracle.
+"""A plain-Python transcription of docs/scenario.md and docs/driver.md, written apart from `envs`: the tests' oracle.
 
 Slow and simple on purpose: one scenario at a time, no compiled code, no shared helpers with the package.
 """

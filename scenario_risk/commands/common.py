@@ -41,9 +41,9 @@ def load_parameters(path: Path | None, job: str) -> np.ndarray:
         df = bundled() if path is None else load(path)
     missing = [c for c in PARAM_NAMES if c not in df.columns]
     if missing == ["lateral_speed"]:  # such as the 297 TNO cut-ins: say what to do
-        raise InputError(f"{path}: no lateral_speed column: {job} simulates cut-ins and needs one; fix one for "
-                         "every cut-in with --lateral-speed V [m/s] (study --preset real-quick runs the shipped TNO "
-                         "cut-ins at 1.0 m/s)")
+        raise InputError(f"{path}: no lateral_speed column: {job} simulates cut-ins and needs one; "
+                         "`scenario-risk study --lateral-speed V` fixes one [m/s] for every cut-in (--preset "
+                         "real-quick: the shipped TNO cut-ins at 1.0 m/s)")
     if missing:
         raise InputError(f"{path}: missing column {', '.join(missing)}: {job} needs all of {', '.join(PARAM_NAMES)}")
     return df[list(PARAM_NAMES)].to_numpy(dtype=float)
