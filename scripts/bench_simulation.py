@@ -2,14 +2,16 @@
 
 (a) the highway-env env stepped one scenario at a time, (b) the native vector env stepped with the FSM policy,
 (c) the fused `envs.rollout`, (d) the vector env driven by a user's numpy policy; on one random mixed parameter set (collisions and near misses). Also checks that
-(c) agrees with (a) on every vector, and runs 10^7 scenarios in chunks while recording peak memory.
+(c) agrees with (a) on every vector, and runs 10^7 scenarios in chunks while recording peak memory. Every
+contender is timed the same way: the best of --repeat runs on the same set, after one untimed warm-up call.
 
-    python scripts/bench_simulation.py [--n 5000] [--big 10000000] [--seed 0]
+    python scripts/bench_simulation.py [--n 5000] [--repeat 3] [--big 10000000] [--seed 0]
 """
 
 from __future__ import annotations
 
 import argparse
+import os
 import resource
 import subprocess
 import sys
@@ -66,7 +68,8 @@ class NumpyIDM:
         return np.clip(accel, -8.0, 1.5)[:, None]
 
 
-def timed(fn, X, repeat: int = 1):
+def timed(fn, X, repeat: int):
+    """(scenarios per second of the best of `repeat` calls, the last output)."""
     best, out = np.inf, None
     for _ in range(repeat):
         t0 = time.perf_counter()
@@ -85,22 +88,28 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--n", type=int, default=5000, help="scenarios in the side-by-side set")
     parser.add_argument("--big", type=int, default=10_000_000, help="scenarios in the chunked run (0: skip)")
+    parser.add_argument("--repeat", type=int, default=3, help="timed calls per contender; the best counts")
     parser.add_argument("--seed", type=int, default=0)
     args = parser.parse_args()
 
     X = mixed_cutins(np.random.default_rng(args.seed), args.n)
-    envs.rollout(X[:10])  # load the compiled kernel before timing
-    rate_c, fast = timed(envs.rollout, X, repeat=5)
-    rate_b, vec = timed(vector_env, X, repeat=3)
-    rate_a, ref = timed(run_episodes, X)
-    rate_d, idm = timed(lambda X: envs.rollout(X, controller=NumpyIDM()), X, repeat=3)
+    idm_rollout = lambda X: envs.rollout(X, controller=NumpyIDM())  # noqa: E731
+    contenders = {"a": run_episodes, "b": vector_env, "c": envs.rollout, "d": idm_rollout}
+    for fn in contenders.values():  # warm-up: compiled code loaded, first-call costs paid, for every contender
+        fn(X[:10])
+    load = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
+    results = {k: timed(fn, X, args.repeat) for k, fn in contenders.items()}
+    (rate_a, ref), (rate_b, vec), (rate_c, fast), (rate_d, idm) = (results[k] for k in "abcd")
 
     same_flag = np.array_equal(fast["collision"], ref["collision"])
     rel = {k: max_relative_difference(fast[k], ref[k]) for k in ("min_ttc", "impact_speed")}
+    bitwise = all(np.array_equal(fast[k], ref[k]) for k in ("min_ttc", "impact_speed"))
     vec_exact = all(np.array_equal(fast[k], vec[k]) for k in fast)
 
     print(f"{args.n} mixed cut-ins: {fast['collision'].sum()} collisions, "
           f"{np.sum(~fast['collision'] & (fast['min_ttc'] < 1.0))} near misses (min TTC < 1 s)")
+    print(f"best of {args.repeat} timed calls per contender; load average before timing {load:.2f} "
+          f"({os.cpu_count()} CPUs)")
     print()
     print(f"{'simulator':<44}{'scenarios/s':>14}{'x (a)':>10}")
     print(f"{'(a) highway-env env, one at a time, FSM':<44}{rate_a:>14,.0f}{1.0:>10.1f}")
@@ -108,8 +117,9 @@ def main() -> None:
     print(f"{'(c) envs.rollout (fused)':<44}{rate_c:>14,.0f}{rate_c / rate_a:>10.1f}")
     print(f"{'(d) vector env, a numpy IDM policy (350 st.)':<44}{rate_d:>14,.0f}{rate_d / rate_a:>10.1f}")
     print()
-    print(f"agreement (c) vs (a): same collision flag on all {args.n}: {same_flag}; "
-          f"max relative difference min_ttc {rel['min_ttc']:.2e}, impact_speed {rel['impact_speed']:.2e}")
+    print(f"agreement (c) vs (a): same collision flag on all {args.n}: {same_flag}; min_ttc and impact_speed bit "
+          f"for bit: {bitwise} (max relative difference min_ttc {rel['min_ttc']:.2e}, impact_speed "
+          f"{rel['impact_speed']:.2e})")
     print(f"(b) equals (c) exactly: {vec_exact}; (d) the IDM collides in {idm['collision'].sum()} of {args.n}")
 
     if args.big:
