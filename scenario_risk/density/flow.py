@@ -48,7 +48,7 @@ _BN_EPS = 1e-5
 _SCALE_EPS = 1e-3  # lower bound of the affine scale
 _ADAM_BETAS = (0.9, 0.999)
 _ADAM_EPS = 1e-8
-_EVAL_CHUNK = 1 << 16  # query rows per evaluation chunk: bounded memory for any number of points
+_EVAL_CHUNK = 1 << 13  # query rows per evaluation chunk: bounded memory; 8192 rows stay in cache (faster)
 
 
 
