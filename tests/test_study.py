@@ -184,6 +184,17 @@ def test_local_pool_and_dask_cluster_equal_in_process(data, reference, tmp_path)
     _assert_identical(dask_run.table, reference.table)
 
 
+def test_a_task_reports_its_stages_for_the_progress_display(data):
+    from scenario_risk.study.units import Context, Task, run_task
+
+    X, _ = data
+    lines = []
+    rows = run_task(Task(0, (0, 1)), Context(X=X[:150], preset=TINY), report=lines.append)
+    assert len(rows) == 2
+    assert lines[0] == "f00 r0-1: fitting 2 x 1 flow members"  # the long silent stage, named
+    assert lines[1:] == ["f00 r0-1: risk of repetition 0", "f00 r0-1: risk of repetition 1"]
+
+
 def test_other_study_in_same_folder_is_refused(data, reference, tmp_path):
     X, world = data
     _run(X, world, tmp_path, workers=1, max_units=1)
