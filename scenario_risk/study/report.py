@@ -101,9 +101,9 @@ def headline(summary: pd.DataFrame, table: pd.DataFrame) -> str:
     est_n = med(r["nf_paper"] / r["nf_accurate"])
     if np.isfinite(truth).all() and np.isfinite(r[["kde_accurate", "nf_accurate"]].to_numpy(dtype=float)).any():
         den_k, den_n = med(r["kde_accurate"] / truth), med(r["nf_accurate"] / truth)
-        closer = "NF" if abs(math.log(den_n)) < abs(math.log(den_k)) else "KDE"
-        big = "density" if max(abs(math.log(den_k)), abs(math.log(den_n))) > max(
-            abs(math.log(est_k)), abs(math.log(est_n))) else "estimator"
+        off = lambda x: abs(math.log(x)) if math.isfinite(x) and x > 0 else math.inf  # noqa: E731  factor off 1
+        closer = "NF" if off(den_n) < off(den_k) else "KDE"
+        big = "density" if max(off(den_k), off(den_n)) > max(off(est_k), off(est_n)) else "estimator"
         return (f"Under its own fitted density the collision probability per cut-in is {den_k:.2g} x the true one "
                 f"for the KDE and {den_n:.2g} x for the NF (median over fractions), so the {closer} is the closer "
                 f"exposure model; the paper's one-stage estimator then multiplies these by {est_k:.2g} (KDE) and "
