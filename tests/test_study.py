@@ -339,6 +339,24 @@ def test_cli_three_column_table_says_what_to_do(tmp_path, capsys):
     assert len(err.strip().splitlines()) == 1 and "--lateral-speed" in err and not out.exists()
 
 
+@pytest.mark.parametrize("extra, message", [
+    ([], "bundled synthetic set has its own lateral speeds"),
+    (["--data", "BUNDLED"], "has its own lateral_speed column"),
+    (["--truth", "synthetic", "--data", "TNO"], "no truth for a study at a fixed lateral speed"),
+])
+def test_cli_lateral_speed_refusals(tmp_path, capsys, extra, message):
+    from scenario_risk.cli import main
+    from scenario_risk.data.bundled_set import BUNDLED_CSV, TNO_CSV
+
+    extra = [{"BUNDLED": str(BUNDLED_CSV), "TNO": str(TNO_CSV)}.get(a, a) for a in extra]
+    out = tmp_path / "out"
+    assert main(["study", "--preset", "smoke", "--lateral-speed", "1.0", "--out", str(out), "--quiet", *extra]) == 2
+    err = capsys.readouterr().err
+    assert message in err and len(err.strip().splitlines()) == 1 and not out.exists()
+    with pytest.raises(SystemExit):
+        main(["study", "--preset", "smoke", "--lateral-speed", "-1", "--out", str(out)])
+
+
 def test_cli_unreachable_scheduler_fails_fast_in_one_line(tmp_path):
     out = tmp_path / "out"
     t = time.perf_counter()
