@@ -278,7 +278,8 @@ def test_fraction_one_is_a_risk_only_unit(data, tmp_path):
 def test_accurate_p_columns(reference):
     t = reference.table
     assert t["accurate_target_met"].all() and (t["accurate_runs"] > 0).all()
-    assert ((t["accurate_ci_low"] <= t["accurate_probability"]) & (t["accurate_probability"] <= t["accurate_ci_high"])).all()
+    p = t["accurate_probability"]
+    assert ((t["accurate_ci_low"] <= p) & (p <= t["accurate_ci_high"])).all()
     half = (t["accurate_ci_high"] - t["accurate_ci_low"]) / 2
     assert (half <= 0.3 * t["accurate_probability"]).all()  # TINY's accurate_rel
 

@@ -602,7 +602,8 @@ def _fit_batch(
                     ids = ids[:0]
                     break
                 alive = torch.nonzero(~stopped).squeeze(1)
-                ids, Xtr, wtr, wtr2, Xva, wva2 = ids[alive], Xtr[alive], wtr[alive], wtr2[alive], Xva[alive], wva2[alive]
+                ids, Xtr, wtr, wtr2 = ids[alive], Xtr[alive], wtr[alive], wtr2[alive]
+                Xva, wva2 = Xva[alive], wva2[alive]
                 tr_count, va_count = tr_count[alive], va_count[alive]
                 wmask = _select(wmask, alive)
                 leaves = [t.detach()[alive].requires_grad_(True) for t in leaves]

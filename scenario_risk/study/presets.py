@@ -34,7 +34,8 @@ class Preset:
     """One study configuration.
 
     fractions: shares of the data used for fitting (0 < f <= 1), in increasing order; at f = 1 every row fits
-    and the unit scores the risk only (no test set); repetitions: random splits per fraction; n_mc, n_critical, n_is: the risk budget (crude MC runs, critical runs, IS runs); method: the
+    and the unit scores the risk only (no test set); repetitions: random splits per fraction; n_mc, n_critical,
+    n_is: the risk budget (crude MC runs, critical runs, IS runs); method: the
     Assessor's method; flow: overrides of the flow protocol (FlowSettings field -> value; empty: the study's
     exact protocol); flow_group: repetitions whose flows train together in one batched run (part of the
     identity: the batch shares one dropout stream); seed: the study seed every unit seed derives from;

@@ -34,8 +34,6 @@ def connect(address: str, timeout_s: float = CONNECT_TIMEOUT_S):
     within timeout_s seconds."""
     import distributed
 
-    from scenario_risk.errors import InputError
-
     try:
         return distributed.Client(address, timeout=timeout_s)
     except (OSError, TimeoutError, ValueError) as exc:
@@ -262,9 +260,13 @@ def run_study(
     context = Context(X=X, preset=preset, world=world, true_probability=float(true_probability),
                       true_std_error=float(true_std_error))
     folder = StudyFolder(out)
-    identity = {"preset": preset.identity(), "data": {"name": data_name, "rows": int(X.shape[0]),
-                "rows_in_file": rows_in_file, "sha256": fingerprint(X), "lateral_speed": lateral}, "truth": {"known_density": world is not None,
-                "true_probability": None if math.isnan(true_probability) else float(true_probability)}}
+    identity = {
+        "preset": preset.identity(),
+        "data": {"name": data_name, "rows": int(X.shape[0]), "rows_in_file": rows_in_file, "sha256": fingerprint(X),
+                 "lateral_speed": lateral},
+        "truth": {"known_density": world is not None,
+                  "true_probability": None if math.isnan(true_probability) else float(true_probability)},
+    }
     folder.open(identity)
     start = time.perf_counter()
     skipped, ran = execute(context, folder, workers=workers, scheduler=scheduler, progress=progress,
