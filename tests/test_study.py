@@ -406,3 +406,13 @@ def test_cli_killed_study_resumes_to_the_same_table(tmp_path):
     b = pd.read_parquet(tmp_path / "killed" / "results.parquet")
     _assert_identical(a, b)
     assert (tmp_path / "killed" / "report.md").exists() and (tmp_path / "killed" / "fig_risk.pdf").exists()
+
+
+def test_report_marks_an_accurate_p_short_of_its_target(reference):
+    from scenario_risk.study.report import render
+
+    t = reference.table.copy()
+    t.loc[0, "accurate_target_met"] = False
+    identity = {"preset": TINY.identity(), "data": {"name": "x", "rows": 150}, "truth": {"known_density": True}}
+    text = render(summarize(t), t, identity)
+    assert "short of its target** in 1 of 12 rows" in text and "*" in text.split("## Collision probability")[-1]

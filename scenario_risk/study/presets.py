@@ -41,7 +41,8 @@ class Preset:
     identity: the batch shares one dropout stream); seed: the study seed every unit seed derives from;
     max_rows: use at most this many data rows (the first ones; None: all; the command says when it cuts);
     accurate_rel: the relative 95 % half-width of the accurate P (crude MC under the same fitted density, beside
-    every paper-procedure estimate; None: not computed); data: "given" (the --data table or the bundled set) or
+    every paper-procedure estimate; None: not computed); accurate_max_runs: its crude-MC budget (below P of
+    about 4268 (1 - P) / accurate_max_runs the target is out of reach: the row says target_met False); data: "given" (the --data table or the bundled set) or
     "tno" (the shipped 297 real TNO cut-ins); lateral_speed: a lateral speed [m/s] fixed for every cut-in, for
     3-column tables that have none (None: the table's own column).
     """
@@ -59,6 +60,7 @@ class Preset:
     max_rows: int | None = None
     estimators: tuple[str, ...] = field(default=ESTIMATORS)
     accurate_rel: float | None = 0.03
+    accurate_max_runs: int = 10_000_000
     data: str = "given"
     lateral_speed: float | None = None
 
@@ -66,7 +68,7 @@ class Preset:
         f = np.asarray(self.fractions, dtype=float)
         if f.ndim != 1 or f.size == 0 or not np.all((f > 0) & (f <= 1)) or np.any(np.diff(f) <= 0):
             raise InputError(f"preset {self.name}: fractions must be increasing values in (0, 1], got {self.fractions}")
-        for name in ("repetitions", "n_mc", "n_critical", "n_is", "flow_group"):
+        for name in ("repetitions", "n_mc", "n_critical", "n_is", "flow_group", "accurate_max_runs"):
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < 1:
                 raise InputError(f"preset {self.name}: {name} must be a positive integer, got {v!r}")

@@ -219,9 +219,15 @@ def findings(summary: pd.DataFrame, table: pd.DataFrame) -> list[str]:
     out.append("**Risk diagnostics.** Share of paper-procedure estimates the Assessor flagged as not reliable: "
                + ", ".join(f"{e.upper()} {100 * v:.0f} %" for e, v in unrel.items()) + ".")
     if "accurate_target_met" in table and np.isfinite(table["accurate_probability"]).any():
-        miss = int((~table["accurate_target_met"].astype(bool)).sum())
-        if miss:
-            out.append(f"**Accurate P not reached** in {miss} of {len(table)} rows (stopped at the run cap).")
+        missed = table[~table["accurate_target_met"].astype(bool)]
+        if len(missed):
+            where = ", ".join(f"{e.upper()} at {_pct(f)}: {len(g)}"
+                              for (e, f), g in missed.groupby(["estimator", "fraction"]))
+            out.append(f"**Accurate P short of its target** in {len(missed)} of {len(table)} rows ({where}): their "
+                       f"crude MC stopped at its cap of {int(missed['accurate_runs'].max())} runs with "
+                       f"{int((missed['accurate_probability'] * missed['accurate_runs']).round().sum())} collisions in "
+                       "all, so their P is known less well (marked * in the risk table; their exact intervals are in "
+                       "results.parquet).")
     return out
 
 
@@ -298,7 +304,9 @@ def _risk_table(summary: pd.DataFrame, table: pd.DataFrame) -> str:
                          f"({r[f'{e}_se_median']:.2g})")
             if has_acc:
                 ar = a.loc[r["fraction"]]
-                cells.append(f"{ar[f'{e}_median']:.3g} ({ar[f'{e}_se_median']:.2g})")
+                g = table[(table["fraction"] == r["fraction"]) & (table["estimator"] == e)]
+                short = "*" if "accurate_target_met" in g and not g["accurate_target_met"].astype(bool).all() else ""
+                cells.append(f"{ar[f'{e}_median']:.3g}{short} ({ar[f'{e}_se_median']:.2g})")
         if has_truth:
             cells.append(f"{r['truth_median']:.3g} ({truth_se.get(r['fraction'], np.nan):.2g})")
         cells.append(f"{r['p_value']:.2g}")

@@ -145,12 +145,13 @@ def _accurate(density, preset: Preset, seed: int, paper_p: float) -> dict:
     from scenario_risk.study.accurate import accurate_probability, runs_needed
 
     simulate, valid = _problem(preset)
-    first = 100_000
+    first = min(100_000, preset.accurate_max_runs)
     if math.isfinite(paper_p) and 0.0 < paper_p < 1.0:
         first = int(min(first, max(1000, runs_needed(paper_p, preset.accurate_rel) // 2)))
     t = time.perf_counter()
     a = accurate_probability(density, np.random.default_rng(seed), simulate=simulate, valid=valid,
-                             rel_half_width=preset.accurate_rel, first_runs=first)
+                             rel_half_width=preset.accurate_rel, first_runs=first,
+                             max_runs=preset.accurate_max_runs)
     return {"accurate_probability": a.probability, "accurate_std_error": a.std_error, "accurate_ci_low": a.ci[0],
             "accurate_ci_high": a.ci[1], "accurate_runs": a.runs, "accurate_target_met": a.target_met,
             "accurate_sample_s": a.sample_s, "accurate_s": time.perf_counter() - t}
