@@ -142,9 +142,9 @@ def findings(summary: pd.DataFrame, table: pd.DataFrame) -> list[str]:
             gap_n = (s["truth_median"] - s["nf_median"]).to_numpy()
             out.append(
                 f"**Against the truth (bulk).** The true density scores {s['truth_median'].iloc[0]:.2f} to "
-                f"{s['truth_median'].iloc[-1]:.2f} nats on the same test sets (minus the cross-entropy of the "
-                "world with itself, i.e. its entropy, up to sampling); the shortfall of an estimator (an estimate of "
-                f"the KL divergence of the fit from the truth) goes from {gap_k[0]:.3f} to {gap_k[-1]:.3f} nats for "
+                f"{s['truth_median'].iloc[-1]:.2f} nats on the same test sets (an estimate of minus the world's "
+                "entropy, -E log p); the shortfall of an estimator (an estimate of the KL divergence of the fit from "
+                f"the truth) goes from {gap_k[0]:.3f} to {gap_k[-1]:.3f} nats for "
                 f"KDE and from {gap_n[0]:.3f} to {gap_n[-1]:.3f} nats for NF.")
     # 2. the Pareto front
     s = _metric(summary, "loglik_front")
