@@ -100,7 +100,7 @@ def run(args: argparse.Namespace) -> int:
         world = SyntheticWorld()
         true_p, true_se = world.true_probability, world.true_std_error
     if args.data is None and preset.data == "tno":
-        name = "the 297 real TNO cut-ins (shipped; E. de Gelder, MIT licence)"
+        name = "the 297 real TNO cut-ins, shipped: MIT licence, (c) 2021 E. de Gelder"
     else:
         name = "bundled synthetic cut-ins" if data_path is None else str(data_path)
     scheduler = args.scheduler

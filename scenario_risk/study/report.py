@@ -240,9 +240,9 @@ def terms(summary: pd.DataFrame, table: pd.DataFrame, identity: dict) -> list[st
     k = len(_metric(summary, "loglik_test")) or len(p["fractions"])
     rel = p.get("accurate_rel")
     out = [
-        "**Pareto-front test points.** The test points that no other test point exceeds in all four parameters, "
-        "together with those that no other test point undercuts in all four (the upper and the lower Pareto front "
-        "of the test set): the extreme cut-ins, fast and far or slow and close, where the densities' tails "
+        "**Pareto-front test points.** The test points that no other test point exceeds in every parameter, "
+        "together with those that no other test point undercuts in every parameter (the upper and the lower Pareto "
+        "front of the test set): the extreme cut-ins, fast and far or slow and close, where the densities' tails "
         "decide. Their mean log-likelihood scores the tails as the held-out mean scores the bulk.",
         "**Log-likelihoods.** The mean held-out log-likelihood of a density is minus the cross-entropy of the test "
         "data under it [nats]; under the true density it estimates minus the world's entropy (-E log p). Higher is "
