@@ -240,6 +240,9 @@ def test_figures_and_report(reference, tmp_path):
     assert "accurate P" in text and "Density error" in text and "Estimator error" in text
     kde = reference.summary.query("metric == 'loglik_test'")["kde_median"].iloc[0]
     assert f"{kde:.2f}" in text
+    no_accurate = reference.table.assign(accurate_probability=np.nan, accurate_std_error=np.nan)
+    text = render(summarize(no_accurate), no_accurate, identity)
+    assert "cannot say how much of that is the density" in text and "Estimator error" not in text
     no_truth = reference.table.assign(true_loglik_test=np.nan, true_loglik_front=np.nan, true_probability=np.nan)
     text = render(summarize(no_truth), no_truth, {**identity, "truth": {"known_density": False}})
     assert "Against the truth" not in text and "true probability" not in text

@@ -108,6 +108,11 @@ def headline(summary: pd.DataFrame, table: pd.DataFrame) -> str:
                 f"for the KDE and {den_n:.2g} x for the NF (median over fractions), so the {closer} is the closer "
                 f"exposure model; the paper's one-stage estimator then multiplies these by {est_k:.2g} (KDE) and "
                 f"{est_n:.2g} (NF), so the {big} error is the larger one.")
+    if np.isfinite(truth).all():  # the truth, but no accurate P: the paper procedure against the truth
+        return (f"The paper procedure's collision probability per cut-in is {med(r['kde_paper'] / truth):.2g} x the "
+                f"true one with the KDE and {med(r['nf_paper'] / truth):.2g} x with the NF (median over fractions); "
+                "without the accurate P this run cannot say how much of that is the density and how much the "
+                "estimator.")
     kn = med(r["kde_accurate"] / r["nf_accurate"])
     if not math.isfinite(kn):
         kn = med(r["kde_paper"] / r["nf_paper"])
