@@ -49,6 +49,8 @@ MIN_CRITICAL_COLLISIONS = 20
 MIN_SHAPING_COLLISIONS = 5
 # method="auto": the precision it aims for when none is given (95 % half-width / P), and its default cap on runs.
 AUTO_REL_ERROR = 0.05
+# With a precision target, the final importance-sampling stage starts with this many runs (or n_is / 5) and grows.
+FIRST_FINAL_RUNS = 2_000
 DEFAULT_MAX_SIMULATIONS = 10_000_000
 # Crude Monte Carlo runs method="auto" may spend when the default simulator (the fused FSM rollout, about a
 # million runs a second) is used; a user's simulator or policy is taken to be expensive (0) unless told otherwise.
@@ -539,7 +541,9 @@ class Assessor:
 
         # final importance-sampling stage; more draws from the same q until the precision target holds
         parts, tries_is, n_used = [], 0, len(pd.concat(runs)) if runs else 0
-        n_next = n_final
+        # with a precision target, start the final stage small and let the target size it (never above the budget
+        # left), so that an easy problem costs fewer simulations; without one, the fixed budget
+        n_next = n_final if target is None else min(n_final, max(FIRST_FINAL_RUNS, budget.n_is // 5))
         for _ in range(12):
             X, tries, out = self._draw_and_simulate(q, n_next, rng, "importance sampling")
             parts.append((X, out, self._log_prob(density, X, "exposure density"), self._log_prob(q, X, "importance density")))

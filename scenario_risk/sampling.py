@@ -167,7 +167,8 @@ def _gpd_shape(x: np.ndarray) -> float:
     b = b / (prior_bs * x[int(n / 4 + 0.5) - 1]) + 1 / x[-1]
     k = np.log1p(-b[:, None] * x).mean(axis=1)
     profile = n * (np.log(-(b / k)) - k - 1)
-    weights = 1 / np.exp(profile - profile[:, None]).sum(axis=1)
+    with np.errstate(over="ignore"):  # a far-off profile point: exp overflows to inf, its weight to 0
+        weights = 1 / np.exp(profile - profile[:, None]).sum(axis=1)
     keep = weights >= 10 * np.finfo(float).eps
     b, weights = b[keep], weights[keep] / weights[keep].sum()
     b_post = float(np.sum(b * weights))

@@ -48,7 +48,7 @@ def crude_collisions(density, n: int, seed: int = 99, chunk: int = 1_000_000) ->
 
 
 def run_one(density, method: str, seed: int, reference=None, n_is: int = 10_000, options: Adaptive | None = None,
-            truth: tuple[float, float] | None = None, rel_error: float | None = None) -> dict:
+            truth: tuple[float, float] | None = None, rel_error: float | None = None, policy: bool = False) -> dict:
     """One estimate under density, scored against truth = (P, its standard error) (default: the density's own
     true_probability and true_std_error, as the synthetic world has them). The interval covers when it holds the
     truth once the truth's own error is added to each side in quadrature: P - hypot(P - lo, 1.96 se_truth) <=
@@ -56,8 +56,13 @@ def run_one(density, method: str, seed: int, reference=None, n_is: int = 10_000,
     hundredths of a per cent)."""
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", RiskWarning)
-        est = Assessor().estimate(density, method=method, seed=seed, n_is=n_is, options=options,
-                                  rel_error=rel_error)
+        if policy:  # the FSM called from Python through the vector env: an expensive simulator, no crude answer
+            from envs.fsm import FSM
+
+            assessor = Assessor(policy=FSM())
+        else:
+            assessor = Assessor()
+        est = assessor.estimate(density, method=method, seed=seed, n_is=n_is, options=options, rel_error=rel_error)
     truth, se_truth = truth or (density.true_probability, density.true_std_error)
     lo, hi = est.ci
     row = {"method": method, "seed": seed, "estimate": est.probability, "std_error": est.std_error,
@@ -132,6 +137,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--wide-kernel", default="gaussian", choices=["gaussian", "student"],
                     help="kernels of the adaptive method's wide component (Adaptive.wide_kernel)")
     ap.add_argument("--n-is", type=int, default=10_000, help="importance-sampling runs per estimate")
+    ap.add_argument("--policy", action="store_true",
+                    help="simulate through the vector env with the FSM policy called from Python (an expensive "
+                         "simulator: the default method answers with importance sampling)")
     ap.add_argument("--rows", default=None, metavar="FILE.csv",
                     help="also write every seed's row (exposure, method, estimate, interval, flags) to this file")
     ap.add_argument("--true-error", type=int, default=0, metavar="N",
@@ -147,7 +155,7 @@ def main(argv: list[str] | None = None) -> int:
         rows = []
         for method in args.method:
             rows += [run_one(density, method, seed, reference, args.n_is, Adaptive(wide_kernel=args.wide_kernel),
-                             truth, args.rel_error) for seed in range(args.seeds)]
+                             truth, args.rel_error, args.policy) for seed in range(args.seeds)]
         print(f"\n{name}: reference P = {truth[0]:.4e} +- {truth[1]:.1e} ({time.perf_counter() - t0:.0f} s)",
               flush=True)
         table = pd.DataFrame(rows)

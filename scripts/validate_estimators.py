@@ -112,7 +112,8 @@ def run_one(problem: Problem, method: str, seed: int, n_mc=10_000, n_critical=20
             "seed": seed, "estimate": est.probability, "std_error": est.std_error, "ci_low": lo, "ci_high": hi,
             "covered": lo <= problem.probability <= hi, "reliable": est.reliable, "pareto_k": est.pareto_k,
             "collisions_is": est.collisions_is, "n_simulations": est.n_simulations,
-            "rel_half_width": est.rel_half_width, "target_met": est.target_met}
+            "rel_half_width": est.rel_half_width, "target_met": est.target_met,
+            "target": est.rel_error if est.rel_error is not None else float("nan")}
 
 
 def true_error(problem: Problem, method: str, seed: int, n_draws: int = 400_000) -> dict:
@@ -145,7 +146,8 @@ def crude_runs_for(p: float, rel_se: float) -> float:
 def summarise(runs: pd.DataFrame) -> pd.DataFrame:
     """Per method, shape and P: coverage, mean / truth and its z-score, the spread of the estimates against the
     median reported standard error (should be <= 1.25), flagged share, coverage when not flagged, simulations and
-    how many fewer than crude MC needs for the median relative half-width reached."""
+    how many fewer than crude MC needs for the median relative half-width reached, and for the precision target
+    (+-R: crude MC needs (1 - P) / (P (R / 1.96)^2) runs)."""
     rows = []
     for (method, exposure, shape, p), g in runs.groupby(["method", "exposure", "shape", "P"], sort=False):
         mean = g["estimate"].mean()
@@ -165,6 +167,7 @@ def summarise(runs: pd.DataFrame) -> pd.DataFrame:
             "coverage unflagged %": 100 * ok["covered"].mean() if len(ok) else float("nan"),
             "median simulations": sims,
             "crude MC / ours": crude_runs_for(p, half / Z95) / sims if half == half else float("nan"),
+            "crude MC for +-target / ours": crude_runs_for(p, g["target"].iloc[0] / Z95) / sims,
         })
     return pd.DataFrame(rows)
 
