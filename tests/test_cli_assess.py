@@ -155,3 +155,23 @@ def test_rel_error_target_is_reached_and_the_cap_is_reported(table, capsys):
                             "--max-simulations", "20000"], capsys)
     assert rc == 0, err
     assert "precision target +-1 % not reached" in out
+
+
+def test_real_tno_cut_ins_with_a_fixed_lateral_speed(capsys, tmp_path):
+    from pathlib import Path
+
+    import scenario_risk
+
+    tno = Path(scenario_risk.__file__).parent / "data" / "bundled" / "tno_cutins.csv"
+    rc, out, err = run_cli(["--data", str(tno), "--quiet", "--json", "--bootstrap", "0", "--rel-error", "0.2"],
+                           capsys)
+    assert rc == 2 and "--lateral-speed V" in err and len(err.strip().splitlines()) == 1
+    rc, out, err = run_cli(["--data", str(tno), "--lateral-speed", "1.0", "--quiet", "--json", "--bootstrap", "0",
+                            "--rel-error", "0.2"], capsys)
+    assert rc == 0, err
+    s = json.loads(out)
+    assert s["lateral_speed"] == 1.0 and s["n_data"] == 297 and s["target_met"] and s["probability"] > 0
+    for argv, needle in ((["--lateral-speed", "1"], "needs --data"), (["--data", str(tno), "--lateral-speed", "0"],
+                                                                      "--lateral-speed")):
+        rc, _, err = run_cli([*argv, "--quiet", "--out", str(tmp_path / "o")], capsys)
+        assert rc == 2 and needle in err and not (tmp_path / "o").exists()

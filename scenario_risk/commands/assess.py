@@ -14,7 +14,7 @@ import time
 import warnings
 from pathlib import Path
 
-from scenario_risk.commands.common import load_parameters, whole_number
+from scenario_risk.commands.common import load_parameters, load_reduced, positive_speed, whole_number
 from scenario_risk.errors import InputError
 
 DENSITIES = ("kde", "nf")
@@ -43,6 +43,10 @@ def register(subparsers) -> None:
         "report the collision probability with its uncertainty.",
     )
     p.add_argument("--data", type=Path, default=None, help="parameter table, .csv or .parquet (default: bundled)")
+    p.add_argument("--lateral-speed", type=positive_speed, default=None, metavar="V",
+                   help="for a table without lateral speeds (the shipped TNO cut-ins): every cut-in at this lateral "
+                        "speed [m/s]; the density is then fitted on ego_speed, cutin_speed, distance and P is "
+                        "P(collision | lateral speed V)")
     p.add_argument("--density", choices=DENSITIES, default="kde", help="exposure density (default kde)")
     p.add_argument("--method", choices=("auto", "adaptive", "paper"), default="auto",
                    help="auto (default): crude Monte Carlo where it affords the precision target (exact interval), "
@@ -135,7 +139,20 @@ def run(args: argparse.Namespace) -> int:
     n_boot = DEFAULT_BOOTSTRAP[args.density] if args.bootstrap is None else args.bootstrap
     _check_out(args.out)
     policy = _policy(args.policy)
-    X = load_parameters(args.data, "assess")
+    fixed = None
+    if args.lateral_speed is not None:
+        from scenario_risk.assessor import FAST_CRUDE_LIMIT
+        from scenario_risk.fixed_lateral_speed import REDUCED_NAMES, FixedLateralSpeed
+
+        if args.data is None:
+            raise InputError("--lateral-speed needs --data: a table without lateral speeds (the bundled data have "
+                             "their own)")
+        if policy is not None:
+            raise InputError("--lateral-speed works with the built-in FSM only, not with --policy")
+        fixed = FixedLateralSpeed(args.lateral_speed)
+        X = load_reduced(args.data, args.lateral_speed)
+    else:
+        X = load_parameters(args.data, "assess")
     progress = not args.quiet
     say = (lambda msg: print(msg, file=sys.stderr)) if progress else (lambda msg: None)
 
@@ -145,7 +162,11 @@ def run(args: argparse.Namespace) -> int:
     density = fit(X)
     t_fit = time.perf_counter() - t0
 
-    assessor = Assessor(progress=progress, policy=policy)
+    if fixed is not None:  # the fused rollout at the fixed lateral speed: as fast as the default simulator
+        assessor = Assessor(simulator=fixed.simulate, valid=fixed.valid, param_names=REDUCED_NAMES,
+                            progress=progress, crude_limit=FAST_CRUDE_LIMIT)
+    else:
+        assessor = Assessor(progress=progress, policy=policy)
     t0 = time.perf_counter()
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", RiskWarning)  # they are in the summary
@@ -165,6 +186,7 @@ def run(args: argparse.Namespace) -> int:
         "fit_seconds": round(t_fit, 3),
         "estimate_seconds": round(t_est, 3),
         "wide_kernel": args.wide_kernel,
+        "lateral_speed": args.lateral_speed,
     })
     summary["policy"] = args.policy or "fsm"  # the system under test
     if args.data is None and policy is None:  # the world's true P is the FSM's
@@ -197,7 +219,8 @@ def _json_default(x):
 def _text(est, summary: dict, args) -> str:
     lines = [f"data: {summary['data']} ({summary['n_data']} cut-ins); density: {args.density} "
              f"(fitted in {summary['fit_seconds']:.1f} s); estimated in {summary['estimate_seconds']:.1f} s",
-             est.summary(per="cut-in"),
+             est.summary(per="cut-in" if args.lateral_speed is None
+                         else f"cut-in at the fixed lateral speed {args.lateral_speed:g} m/s"),
              f"  no interval here holds the choice of density estimator ({args.density}): another estimator fitted "
              "on the same data can differ by more (see the README's study)"]
     if "true_probability" in summary:

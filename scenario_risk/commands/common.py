@@ -48,8 +48,8 @@ def load_parameters(path: Path | None, job: str) -> np.ndarray:
     missing = [c for c in PARAM_NAMES if c not in df.columns]
     if missing == ["lateral_speed"]:  # such as the 297 TNO cut-ins: say what to do
         raise InputError(f"{path}: no lateral_speed column: {job} simulates cut-ins and needs one; "
-                         "`scenario-risk study --lateral-speed V` fixes one [m/s] for every cut-in (--preset "
-                         "real-quick: the shipped TNO cut-ins at 1.0 m/s)")
+                         f"`scenario-risk {job} --lateral-speed V` fixes one [m/s] for every cut-in (study "
+                         "--preset real-quick: the shipped TNO cut-ins at 1.0 m/s)")
     if missing:
         raise InputError(f"{path}: missing column {', '.join(missing)}: {job} needs all of {', '.join(PARAM_NAMES)}")
     return df[list(PARAM_NAMES)].to_numpy(dtype=float)
