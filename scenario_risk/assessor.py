@@ -1,24 +1,32 @@
 """The Assessor: drives a batched simulator over draws of an exposure density and estimates P(collision).
 
     assessor = Assessor()                       # the cut-in env with the FSM, batched through envs.rollout
-    est = assessor.estimate(density, method="adaptive", n_mc=10_000, n_critical=200, n_is=10_000, seed=0)
+    est = assessor.estimate(density, seed=0)    # method="auto": to a 95 % half-width of 5 % of P
     est.probability, est.std_error, est.ci
 
 Methods (the math is in `scenario_risk.sampling`):
 
-- "paper": the study's procedure (estimation.md): crude MC from p truncated to the valid set, the N_C most
+- "auto" (default): a first crude-MC stage of N_MC runs sizes the answer. Where the crude runs that the precision
+  target needs (planned from a one-sided 90 % lower bound of P) fit in the Assessor's crude_limit (20 million for
+  the built-in fused rollout, which runs about a million a second; 0 for a user's simulator or policy, taken to be
+  expensive), a fresh crude MC of that size gives the estimate and its exact Clopper-Pearson interval. Otherwise
+  the adaptive importance sampling below, with its final stage grown from the same density until the 95 %
+  half-width is at most rel_error * P (or max_simulations is reached: target_met says which).
+- "adaptive": the same budget N_MC + N_IS, spent in cross-entropy-style stages. After the crude MC, each stage
+  fits a KDE on the N_C most critical runs found so far and draws a small batch from the defensive mixture
+  q = a_k KDE + a_w KDE(wider bandwidth) + a_p p  (the p share bounds every weight by 1 / a_p, the wide KDE reaches
+  a little beyond the critical runs; with Adaptive(wide_kernel="student") it has Student-t kernels). Once N_C
+  collisions are known, the importance density is fitted on N_C collisions drawn with probability proportional to
+  their weight p / q_mix (q_mix: the deterministic mixture of all densities drawn from so far), which approximates
+  p restricted to the failure set; in that final density a share a_t of the KDE goes to product Cauchy kernels on
+  the same centres, whose tails fall as a power along every axis, so that p / q stays bounded where p restricted
+  to the failure set has power-law tails that a Gaussian KDE cuts off. The rest of the budget is one final
+  importance-sampling stage; only that stage enters the estimate (an unbiased one, as its q is fixed before its
+  draws). Diagnostics (collisions, Pareto k-hat of the weighted outcomes) decide whether the interval is marked
+  reliable.
+- "paper": the study's procedure (docs/estimation.md): crude MC from p truncated to the valid set, the N_C most
   critical runs (collisions by impact speed, then smallest min TTC), a KDE on them as importance density q, one
   importance-sampling stage of N_IS runs, corrected for the two truncations.
-- "adaptive" (default): the same budget N_MC + N_IS, spent in cross-entropy-style stages. After the crude MC,
-  each stage fits a KDE on the N_C most critical runs found so far and draws a small batch from the defensive
-  mixture  q = a_k KDE + a_w KDE(wider bandwidth) + a_p p  (the p share bounds every weight by 1 / a_p, the wide
-  KDE reaches a little beyond the critical runs; with Adaptive(wide_kernel="student") it has Student-t kernels,
-  whose power-law tails suit heavy-tailed exposures). Once N_C collisions are known, the importance density is fitted
-  on N_C collisions drawn with probability proportional to their weight p / q_mix (q_mix: the deterministic
-  mixture of all densities drawn from so far), which approximates p restricted to the failure set, and the rest
-  of the budget is one final importance-sampling stage; only that stage enters the estimate (an unbiased one,
-  as its q is fixed before its draws). Diagnostics (collisions, Pareto k-hat of the weighted outcomes) decide
-  whether the interval is marked reliable.
 """
 
 from __future__ import annotations
