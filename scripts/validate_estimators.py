@@ -116,7 +116,8 @@ def run_one(problem: Problem, method: str, seed: int, n_mc=10_000, n_critical=20
             "target": est.rel_error if est.rel_error is not None else float("nan")}
 
 
-def true_error(problem: Problem, method: str, seed: int, n_draws: int = 400_000) -> dict:
+def true_error(problem: Problem, method: str, seed: int, n_draws: int = 400_000,
+               options: Adaptive | None = None) -> dict:
     """One run's reported relative standard error against the true one of its own importance density.
 
     The final importance density q comes with the estimate; the instant simulator makes n_draws more draws from it
@@ -125,7 +126,7 @@ def true_error(problem: Problem, method: str, seed: int, n_draws: int = 400_000)
     """
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", RiskWarning)
-        est = Assessor(simulator=problem).estimate(problem.density, method=method, seed=seed)
+        est = Assessor(simulator=problem).estimate(problem.density, method=method, seed=seed, options=options)
     q = est.importance_density
     is_runs = est.runs[est.runs["stage"] == "is"]
     if not np.allclose(q.log_prob(is_runs[["x0", "x1", "x2", "x3"]].to_numpy()), is_runs["log_q"], rtol=0, atol=1e-9):
@@ -194,6 +195,7 @@ def markdown(table: pd.DataFrame) -> str:
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--seeds", type=int, default=100)
+    ap.add_argument("--first-seed", type=int, default=0, help="seeds first-seed .. first-seed + seeds - 1")
     ap.add_argument("--p", type=float, nargs="+", default=list(PROBABILITIES))
     ap.add_argument("--shape", nargs="+", default=list(SHAPES), choices=SHAPES)
     ap.add_argument("--method", nargs="+", default=["auto"], choices=METHODS)
@@ -204,12 +206,18 @@ def main(argv: list[str] | None = None) -> int:
                          "(corner region only: the linear one has no closed form there)")
     ap.add_argument("--wide-kernel", default="gaussian", choices=["gaussian", "student"],
                     help="kernels of the adaptive method's wide component (Adaptive.wide_kernel)")
+    ap.add_argument("--tail-share", type=float, default=None,
+                    help="share of the final density's product Cauchy kernels (Adaptive.tail_share; default 0.3, "
+                         "0: the Gaussian KDE alone, as before)")
     ap.add_argument("--csv", help="write every run to this CSV file")
     ap.add_argument("--true-error", action="store_true",
                     help="per seed, the reported against the true relative standard error")
     args = ap.parse_args(argv)
+    extra = {} if args.tail_share is None else {"tail_share": args.tail_share}
+    options = Adaptive(wide_kernel=args.wide_kernel, **extra)
     if args.true_error:
-        table = pd.DataFrame([true_error(Problem(shape, p, EXPOSURES[e]), method, seed) for e in args.exposure
+        table = pd.DataFrame([true_error(Problem(shape, p, EXPOSURES[e]), method, seed, options=options)
+                              for e in args.exposure
                               for method in args.method for shape in args.shape for p in args.p
                               for seed in range(args.seeds) if not (e == "student" and shape == "linear")])
         print(table.to_string(index=False, float_format=lambda v: f"{v:.3g}"))
@@ -224,8 +232,9 @@ def main(argv: list[str] | None = None) -> int:
                     continue  # no closed-form probability
                 for p in args.p:
                     problem = Problem(shape, p, EXPOSURES[exposure])
-                    part = pd.DataFrame([run_one(problem, method, seed, options=Adaptive(wide_kernel=args.wide_kernel),
-                                                 rel_error=args.rel_error) for seed in range(args.seeds)])
+                    part = pd.DataFrame([run_one(problem, method, seed, options=options,
+                                                 rel_error=args.rel_error)
+                                         for seed in range(args.first_seed, args.first_seed + args.seeds)])
                     rows.append(part)
                     line = summarise(part).iloc[0]
                     print(f"{method} {exposure} {shape} P={p:.0e}: coverage {line['coverage %']:.1f} %, mean/truth "
