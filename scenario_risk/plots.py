@@ -7,6 +7,8 @@ from collections.abc import Sequence
 import numpy as np
 import pandas as pd
 
+# At most this many crude-MC runs drawn as the grey background of the parameter planes.
+MAX_BACKGROUND_POINTS = 20_000
 # Parameter planes of the cut-in that show the collisions best: closing speed (ego_speed - cutin_speed, derived)
 # against the gap, and the lateral speed against the ego speed.
 CUT_IN_PLANES = (("distance", "closing_speed"), ("lateral_speed", "ego_speed"))
@@ -98,8 +100,11 @@ def plot_assessment(runs: pd.DataFrame, planes: Sequence[tuple[str, str]] | None
     ad = runs[~runs["stage"].isin(["mc", "is"])]
     is_ = runs[runs["stage"] == "is"]
     hits = {name: frame[frame["collision"]] for name, frame in (("mc", mc), ("ad", ad), ("is", is_))}
+    # hundreds of thousands of crude runs (method auto) would only grey the planes and slow the figure: draw a
+    # fixed random subset of them (every collision is still drawn) and say so in the legend
+    mc_shown = mc.sample(MAX_BACKGROUND_POINTS, random_state=0) if len(mc) > MAX_BACKGROUND_POINTS else mc
     for ax, (xc, yc) in zip(axes, planes):
-        ax.scatter(mc[xc], mc[yc], s=2, c="0.65", alpha=0.5, lw=0, rasterized=True, zorder=1)
+        ax.scatter(mc_shown[xc], mc_shown[yc], s=2, c="0.65", alpha=0.5, lw=0, rasterized=True, zorder=1)
         if len(ad):
             ax.scatter(ad[xc], ad[yc], s=2, c="tab:green", alpha=0.3, lw=0, rasterized=True, zorder=1)
         ax.scatter(is_[xc], is_[yc], s=2, c="tab:blue", alpha=0.3, lw=0, rasterized=True, zorder=1)
@@ -115,7 +120,8 @@ def plot_assessment(runs: pd.DataFrame, planes: Sequence[tuple[str, str]] | None
         ax.set_ylabel(LABELS.get(yc, yc))
         ax.grid(alpha=0.25, lw=0.5)
     handles = [
-        Line2D([], [], ls="", marker="o", ms=4, color="0.65", label=f"crude MC runs, drawn from the exposure ({len(mc)})"),
+        Line2D([], [], ls="", marker="o", ms=4, color="0.65", label=f"crude MC runs, drawn from the exposure ({len(mc)}"
+                                                                   + (f", {len(mc_shown)} shown)" if len(mc_shown) < len(mc) else ")")),
         Line2D([], [], ls="", marker="D", ms=6, color="k", mec="white", label=f"crude MC collisions ({len(hits['mc'])})"),
     ]
     if len(is_):
