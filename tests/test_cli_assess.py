@@ -93,6 +93,7 @@ def test_bundled_data_prints_the_true_probability(capsys):
         (["--density", "gmm"], "--density"),
         (["--bootstrap", "-1"], "--bootstrap"),
         (["--wide-kernel", "cauchy"], "--wide-kernel"),
+        (["--n-critical", "5"], "--n-critical 5: the importance density is a KDE"),
         (["--rel-error", "0"], "--rel-error"),
         (["--rel-error", "1"], "--rel-error"),
         (["--rel-error", "-0.1"], "--rel-error"),

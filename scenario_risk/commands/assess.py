@@ -153,6 +153,9 @@ def run(args: argparse.Namespace) -> int:
         X = load_reduced(args.data, args.lateral_speed)
     else:
         X = load_parameters(args.data, "assess")
+    if args.n_critical < X.shape[1] + 2:
+        raise InputError(f"--n-critical {args.n_critical}: the importance density is a KDE on the critical runs, "
+                         f"which needs at least d + 2 = {X.shape[1] + 2} of them in d = {X.shape[1]} dimensions")
     progress = not args.quiet
     say = (lambda msg: print(msg, file=sys.stderr)) if progress else (lambda msg: None)
 
