@@ -116,6 +116,14 @@ def plot_assessment(runs: pd.DataFrame, planes: Sequence[tuple[str, str]] | None
         big = len(hits["mc"]) <= 300  # a few: large diamonds; many (crude MC only): smaller, still on top
         ax.scatter(hits["mc"][xc], hits["mc"][yc], s=34 if big else 10, marker="D", c="k", edgecolors="white",
                    lw=0.8 if big else 0.3, zorder=5, rasterized=not big)
+        # the importance density's heavy-tailed (Cauchy) share draws a few runs far out, where p is ~0: frame
+        # the exposure's runs and the collisions that carry weight, not those
+        frame = pd.concat([mc_shown[[xc, yc]], *(h[[xc, yc]] for h in _weighty(hits).values())])
+        if len(frame):
+            lo, hi = frame.quantile(0.002), frame.quantile(0.998)
+            pad = 0.05 * (hi - lo)
+            ax.set_xlim(lo[xc] - pad[xc], hi[xc] + pad[xc])
+            ax.set_ylim(lo[yc] - pad[yc], hi[yc] + pad[yc])
         ax.set_xlabel(LABELS.get(xc, xc))
         ax.set_ylabel(LABELS.get(yc, yc))
         ax.grid(alpha=0.25, lw=0.5)
@@ -139,7 +147,8 @@ def plot_assessment(runs: pd.DataFrame, planes: Sequence[tuple[str, str]] | None
     w = is_.loc[is_["collision"], "weight"].to_numpy()
     w = w[w > 0]
     if w.size:
-        logw = np.log10(w)
+        # weights more than 12 orders of magnitude below the largest add nothing to P: they stack at the left edge
+        logw = np.maximum(np.log10(w), np.log10(w.max()) - 12)
         ax.hist(logw, bins=min(60, max(10, w.size // 20)), color="tab:red", alpha=0.8)
         share = np.sort(w)[::-1].cumsum() / w.sum()
         top = int(np.searchsorted(share, 0.5)) + 1
@@ -169,6 +178,17 @@ def plot_assessment(runs: pd.DataFrame, planes: Sequence[tuple[str, str]] | None
     if title:
         fig.suptitle(title, fontsize=10)
     return fig
+
+
+def _weighty(hits: dict) -> dict:
+    """The collisions of each stage whose weight is at least 1e-6 of that stage's largest (all when unweighted)."""
+    out = {}
+    for name, h in hits.items():
+        if len(h) and "weight" in h and h["weight"].max() > 0:
+            out[name] = h[h["weight"] >= 1e-6 * h["weight"].max()]
+        else:
+            out[name] = h
+    return out
 
 
 def assessment_title(est, density: str, true_probability: float | None = None, policy: str | None = None) -> str:
