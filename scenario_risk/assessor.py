@@ -548,7 +548,7 @@ class Assessor:
         shaping = stages[-1]["critical_collisions"]
 
         # final importance-sampling stage; more draws from the same q until the precision target holds
-        parts, tries_is, n_used = [], 0, len(pd.concat(runs)) if runs else 0
+        parts, tries_is, n_used = [], 0, sum(len(r) for r in runs)
         # with a precision target, start the final stage small and let the target size it (never above the budget
         # left), so that an easy problem costs fewer simulations; without one, the fixed budget
         n_next = n_final if target is None else min(n_final, max(FIRST_FINAL_RUNS, budget.n_is // 5))
