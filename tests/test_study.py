@@ -320,6 +320,35 @@ def test_real_tno_data_at_a_fixed_lateral_speed(tmp_path):
         run_study(preset, np.c_[X, X[:, :1]], tmp_path / "other", progress=False, workers=1)
 
 
+def test_a_policy_through_the_vector_env_gives_the_fsm_study_exactly(data, tmp_path):
+    # oracle: the FSM stepped from Python through the vector env gives outcomes identical to the fused rollout,
+    # so a study with policy envs.fsm:FSM must reproduce the FSM study's risk and accurate-P columns exactly
+    X, world = data
+    preset = TINY.with_(fractions=(0.6,), repetitions=2, estimators=("kde",))
+    fsm = run_study(preset, X, tmp_path / "fsm", progress=False, workers=1).table
+    pol = run_study(preset.with_(policy="envs.fsm:FSM"), X, tmp_path / "policy", progress=False, workers=1).table
+    cols = ["probability", "std_error", "ci_low", "ci_high", "collisions_mc", "collisions_is", "accurate_probability",
+            "accurate_runs", "loglik_test"]
+    pd.testing.assert_frame_equal(fsm[cols].reset_index(drop=True), pol[cols].reset_index(drop=True),
+                                  check_exact=True)
+    ident = __import__("json").loads((tmp_path / "policy" / "study.json").read_text())
+    assert ident["preset"]["policy"] == "envs.fsm:FSM"
+    with pytest.raises(InputError, match="module:attribute"):
+        TINY.with_(policy="envs.fsm.FSM")
+
+
+def test_study_policy_on_the_command_line(tmp_path, capsys):
+    from scenario_risk.cli import main
+
+    out = tmp_path / "s"
+    assert main(["study", "--preset", "smoke", "--policy", "no_such_module:X", "--out", str(out), "--quiet"]) == 2
+    err = capsys.readouterr().err
+    assert len(err.strip().splitlines()) == 1 and "no_such_module" in err and not out.exists()
+    assert main(["study", "--preset", "smoke", "--policy", "envs.fsm:FSM", "--truth", "synthetic", "--out",
+                 str(out), "--quiet"]) == 2
+    assert "true P is the FSM's" in capsys.readouterr().err and not out.exists()
+
+
 # -- command line --------------------------------------------------------------------------------------------
 
 

@@ -32,6 +32,9 @@ def register(subparsers) -> None:
     p.add_argument("--lateral-speed", type=positive_speed, default=None, metavar="V",
                    help="fix the lateral speed of every cut-in at V m/s, for tables without one (the densities are "
                    "then 3-D; P is the collision probability at that lateral speed); real-quick: 1.0")
+    p.add_argument("--policy", default=None, metavar="MODULE:ATTR",
+                   help="the system under test: a batched policy (act(obs) -> accelerations), stepped through the "
+                        "vector env (default: the built-in FSM); e.g. mypolicy:IDM")
     p.add_argument("--out", type=Path, default=None, help="study folder (default: study-PRESET)")
     p.add_argument("--scheduler", default=None, metavar="ADDRESS",
                    help="run the units on this dask.distributed scheduler (e.g. tcp://host:8786)")
@@ -74,6 +77,16 @@ def run(args: argparse.Namespace) -> int:
         preset = preset.with_(flow_group=args.flow_group)
     if args.lateral_speed is not None:
         preset = preset.with_(lateral_speed=args.lateral_speed)
+    if args.policy is not None:
+        from scenario_risk.policy import load_policy
+
+        if preset.lateral_speed is not None:
+            raise InputError("--policy: a study at a fixed lateral speed runs the built-in FSM only")
+        if args.truth == "synthetic":
+            raise InputError("--policy: the synthetic world's true P is the FSM's, no truth for another policy "
+                             "(leave out --truth synthetic)")
+        load_policy(args.policy)  # one clear line for a bad spec, before anything is written
+        preset = preset.with_(policy=args.policy)
     out = args.out if args.out is not None else Path(f"study-{preset.name}")
     _check_out(out)
     # before anything is written: a bad file leaves no folder behind
@@ -91,7 +104,7 @@ def run(args: argparse.Namespace) -> int:
         X = load_parameters(data_path, "the study")
     world = None
     true_p = true_se = float("nan")
-    if args.truth == "synthetic" or (args.truth == "auto" and data_path is None):
+    if args.truth == "synthetic" or (args.truth == "auto" and data_path is None and preset.policy is None):
         from scenario_risk.data import SyntheticWorld
 
         if preset.lateral_speed is not None:

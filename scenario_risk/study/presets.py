@@ -44,7 +44,9 @@ class Preset:
     every paper-procedure estimate; None: not computed); accurate_max_runs: its crude-MC budget (below P of
     about 4268 (1 - P) / accurate_max_runs the target is out of reach: the row says target_met False); data: "given" (the --data table or the bundled set) or
     "tno" (the shipped 297 real TNO cut-ins); lateral_speed: a lateral speed [m/s] fixed for every cut-in, for
-    3-column tables that have none (None: the table's own column).
+    3-column tables that have none (None: the table's own column); policy: the system under test as
+    "module:attribute" of a batched policy (scenario_risk.policy.load_policy), stepped through the vector env
+    (None: the built-in FSM in the fused rollout).
     """
 
     name: str
@@ -63,6 +65,7 @@ class Preset:
     accurate_max_runs: int = 10_000_000
     data: str = "given"
     lateral_speed: float | None = None
+    policy: str | None = None
 
     def __post_init__(self) -> None:
         f = np.asarray(self.fractions, dtype=float)
@@ -88,6 +91,8 @@ class Preset:
             raise InputError(f"preset {self.name}: accurate_rel must be in (0, 1), got {self.accurate_rel!r}")
         if self.data not in ("given", "tno"):
             raise InputError(f"preset {self.name}: data must be 'given' or 'tno', got {self.data!r}")
+        if self.policy is not None and (not isinstance(self.policy, str) or self.policy.count(":") != 1):
+            raise InputError(f"preset {self.name}: policy must be 'module:attribute', got {self.policy!r}")
         if self.lateral_speed is not None and not (np.isfinite(self.lateral_speed) and self.lateral_speed > 0):
             raise InputError(f"preset {self.name}: lateral_speed must be a positive speed [m/s], got "
                              f"{self.lateral_speed!r}")

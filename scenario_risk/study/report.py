@@ -361,7 +361,8 @@ def render(summary: pd.DataFrame, table: pd.DataFrame, identity: dict, wall_s: f
         + f". {len(fr)} fractions from {_pct(fr.min())} to {_pct(fr.max())}, {p['repetitions']} repetitions each "
         f"({n_units} units, {len(table)} rows)" + ("; the log-likelihoods need a test set, so they stop below 100 %"
                                                   if fr.max() >= 1.0 else "")
-        + f"; risk: method `{p['method']}`, N_MC = {p['n_mc']}, N_C = {p['n_critical']}, N_IS = {p['n_is']}"
+        + f"; risk of {('the policy `' + p['policy'] + '` (the vector env)') if p.get('policy') else 'the FSM'}: "
+        f"method `{p['method']}`, N_MC = {p['n_mc']}, N_C = {p['n_critical']}, N_IS = {p['n_is']}"
         + (f", accurate P to {100 * p['accurate_rel']:.0f} %" if p.get("accurate_rel") else "")
         + "; flow protocol: "
         + ("the study's exact one" if not p["flow"] else "the study's with " + ", ".join(

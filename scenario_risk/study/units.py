@@ -9,6 +9,7 @@ reproduces the flows of its finished units exactly and computes only the missing
 
 from __future__ import annotations
 
+import functools
 import math
 import time
 import warnings
@@ -105,9 +106,23 @@ _RISK_FIELDS = ("probability", "std_error", "ci_low", "ci_high", "collisions_mc"
                 "tries_is", "ess", "reliable")  # of RiskEstimate.to_dict(), per unit
 
 
+@functools.lru_cache(maxsize=4)
+def _policy(spec: str):
+    """The preset's policy, loaded once per worker process (the command checked it before any work)."""
+    from scenario_risk.policy import load_policy
+
+    return load_policy(spec, check=False)
+
+
 def _problem(preset: Preset) -> tuple:
-    """(simulator, valid) of the study's cut-in: None, None for the 4-parameter cut-in, the reduced 3-D problem
-    when the preset fixes the lateral speed."""
+    """(simulator, valid) of the study's cut-in: None, None for the 4-parameter cut-in with the FSM; the vector env
+    stepped with the preset's policy; the reduced 3-D problem when the preset fixes the lateral speed."""
+    if preset.policy is not None:
+        from envs.params import is_valid
+        from scenario_risk.assessor import vector_env_rollout
+
+        policy = _policy(preset.policy)
+        return (lambda X: vector_env_rollout(X, policy)), is_valid
     if preset.lateral_speed is None:
         return None, None
     from scenario_risk.fixed_lateral_speed import FixedLateralSpeed
