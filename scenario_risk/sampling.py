@@ -253,7 +253,29 @@ def weighted_subset(log_w: np.ndarray, k: int, rng: np.random.Generator) -> np.n
 # Densities built from densities
 
 
-class StudentKernelDensity:
+class _StudentKernels:
+    """What both Student-t kernel densities share: centres in scaled units, bandwidth, df, the normalising constant.
+
+    centers (n, d), scale (d,) per-dimension scale s, bandwidth h (in scaled units), df > 0 degrees of freedom;
+    a subclass gives the log normalising constant of its unit kernel in d dimensions.
+    """
+
+    def __init__(self, centers: np.ndarray, scale: np.ndarray, bandwidth: float, df: float, chunk: int = 2048):
+        Z = np.asarray(centers, dtype=float)
+        s = np.asarray(scale, dtype=float)
+        if Z.ndim != 2 or s.shape != (Z.shape[1],) or not (np.all(s > 0) and bandwidth > 0 and df > 0):
+            raise ValueError("Student kernels need centers (n, d), a positive scale (d,), bandwidth and df")
+        self.scale, self.bandwidth, self.df, self.chunk = s, float(bandwidth), float(df), int(chunk)
+        self.centers = Z / s
+        n, d = Z.shape
+        self._const = (self._kernel_log_norm(d) - math.log(n) - d * math.log(self.bandwidth)
+                       - float(np.log(s).sum()))
+
+    def _kernel_log_norm(self, d: int) -> float:
+        raise NotImplementedError
+
+
+class StudentKernelDensity(_StudentKernels):
     """Kernel density with Student-t kernels: (1/n) sum_i t_df((x - x_i) / (h s)) / prod(h s).
 
     centers (n, d), scale (d,) per-dimension scale s, bandwidth h (in scaled units), df > 0 degrees of freedom; the
@@ -262,16 +284,9 @@ class StudentKernelDensity:
     Gaussian kernels do not.
     """
 
-    def __init__(self, centers: np.ndarray, scale: np.ndarray, bandwidth: float, df: float, chunk: int = 4096):
-        Z = np.asarray(centers, dtype=float)
-        s = np.asarray(scale, dtype=float)
-        if Z.ndim != 2 or s.shape != (Z.shape[1],) or not (np.all(s > 0) and bandwidth > 0 and df > 0):
-            raise ValueError("Student kernels need centers (n, d), a positive scale (d,), bandwidth and df")
-        self.scale, self.bandwidth, self.df, self.chunk = s, float(bandwidth), float(df), int(chunk)
-        self.centers = Z / s
-        n, d = Z.shape
-        self._const = (special.gammaln(0.5 * (df + d)) - special.gammaln(0.5 * df) - 0.5 * d * math.log(df * math.pi)
-                       - math.log(n) - d * math.log(self.bandwidth) - float(np.log(s).sum()))
+    def _kernel_log_norm(self, d: int) -> float:
+        df = self.df
+        return special.gammaln(0.5 * (df + d)) - special.gammaln(0.5 * df) - 0.5 * d * math.log(df * math.pi)
 
     def log_prob(self, X: np.ndarray) -> np.ndarray:
         U = np.asarray(X, dtype=float) / self.scale
@@ -290,7 +305,7 @@ class StudentKernelDensity:
 
 
 
-class ProductStudentKernelDensity:
+class ProductStudentKernelDensity(_StudentKernels):
     """Kernel density with product Student-t kernels: (1/n) sum_i prod_k t_df((x_k - x_ik) / (h s_k)) / (h s_k).
 
     centers (n, d), scale (d,), bandwidth h (scaled units), df > 0. Unlike the multivariate t (whose density falls
@@ -298,16 +313,9 @@ class ProductStudentKernelDensity:
     p / q bounded where p's marginal tails are power laws of index df or heavier.
     """
 
-    def __init__(self, centers: np.ndarray, scale: np.ndarray, bandwidth: float, df: float, chunk: int = 2048):
-        Z = np.asarray(centers, dtype=float)
-        s = np.asarray(scale, dtype=float)
-        if Z.ndim != 2 or s.shape != (Z.shape[1],) or not (np.all(s > 0) and bandwidth > 0 and df > 0):
-            raise ValueError("Student kernels need centers (n, d), a positive scale (d,), bandwidth and df")
-        self.scale, self.bandwidth, self.df, self.chunk = s, float(bandwidth), float(df), int(chunk)
-        self.centers = Z / s
-        n, d = Z.shape
-        self._const = (d * (special.gammaln(0.5 * (df + 1)) - special.gammaln(0.5 * df) - 0.5 * math.log(df * math.pi))
-                       - math.log(n) - d * math.log(self.bandwidth) - float(np.log(s).sum()))
+    def _kernel_log_norm(self, d: int) -> float:
+        df = self.df
+        return d * (special.gammaln(0.5 * (df + 1)) - special.gammaln(0.5 * df) - 0.5 * math.log(df * math.pi))
 
     def log_prob(self, X: np.ndarray) -> np.ndarray:
         from scenario_risk.student_kernels import log_sum_product_t
