@@ -17,6 +17,7 @@ from gymnasium.vector.utils import batch_space
 from envs.cut_in import ACCEL_BOUND
 from envs.scenarios import get_scenario
 from envs.scenarios.common import OBS_DIM
+from envs.vector import ego_accelerations, reset_rows
 
 
 class ScenarioVectorEnv(VectorEnv):
@@ -55,27 +56,8 @@ class ScenarioVectorEnv(VectorEnv):
 
     def reset(self, *, seed: int | None = None, options: dict | None = None):
         super().reset(seed=seed)
-        options = dict(options or {})
-        mask = np.ones(self.num_envs, dtype=bool)
-        if "reset_mask" in options:
-            mask = np.asarray(options.pop("reset_mask"), dtype=bool)
-            if mask.shape != (self.num_envs,):
-                raise ValueError(f"reset_mask must have shape ({self.num_envs},), got {mask.shape}")
-        params = options.pop("params", None)
-        if options:
-            raise ValueError(f"unknown reset options {sorted(options)}; known: params, reset_mask")
-        if params is None:
-            params = self.np_random.uniform(self._k.RANDOM_LOW, self._k.RANDOM_HIGH, size=(self.num_envs, 4))
-        else:
-            params = self._k.validate(params)
-            if params.shape[0] == 1:
-                params = np.repeat(params, self.num_envs, axis=0)
-            if params.shape[0] not in (self.num_envs, int(mask.sum())):
-                raise ValueError(f"params must have {self.num_envs} rows (or one per reset env), got {params.shape[0]}")
-            if params.shape[0] != self.num_envs:  # one row per reset env, in order
-                full = self._params.copy()
-                full[mask] = params
-                params = full
+        mask, params = reset_rows(options, self.num_envs, self._k.validate, self._params,
+                                  lambda n: self.np_random.uniform(self._k.RANDOM_LOW, self._k.RANDOM_HIGH, size=(n, 4)))
         self._params[mask] = params[mask]
         self._k.reset_batch(self._state, self._params, mask, self._obs)
         self._terminated[mask] = False
@@ -83,14 +65,7 @@ class ScenarioVectorEnv(VectorEnv):
         return self._obs.copy(), self._info()
 
     def step(self, actions):
-        actions = np.asarray(actions, dtype=np.float64).reshape(self.num_envs, -1)
-        if actions.shape[1] != 1:
-            raise ValueError(f"actions must have shape ({self.num_envs}, 1), got {np.shape(actions)}")
-        if not np.isfinite(actions).all():
-            raise ValueError("actions must be finite ego accelerations [m/s^2]")
-        from envs.cut_in import clip_acceleration
-
-        accel = np.ascontiguousarray(clip_acceleration(actions[:, 0]))  # to the action space, as the single env
+        accel = ego_accelerations(actions, self.num_envs)
         k = self._k
         k.step_batch(self._state, accel, self.early_termination, self._obs, self._step_term, self._step_trunc)
         rewards = np.where(self._step_term & (self._state[:, k.COLLIDED] != 0.0), -1.0, 0.0)

@@ -49,27 +49,8 @@ class CutInVectorEnv(VectorEnv):
 
     def reset(self, *, seed: int | None = None, options: dict | None = None):
         super().reset(seed=seed)
-        options = dict(options or {})
-        mask = np.ones(self.num_envs, dtype=bool)
-        if "reset_mask" in options:
-            mask = np.asarray(options.pop("reset_mask"), dtype=bool)
-            if mask.shape != (self.num_envs,):
-                raise ValueError(f"reset_mask must have shape ({self.num_envs},), got {mask.shape}")
-        params = options.pop("params", None)
-        if options:
-            raise ValueError(f"unknown reset options {sorted(options)}; known: params, reset_mask")
-        if params is None:
-            params = self.np_random.uniform(RANDOM_PARAMS_LOW, RANDOM_PARAMS_HIGH, size=(self.num_envs, 4))
-        else:
-            params = validate(params)
-            if params.shape[0] == 1:
-                params = np.repeat(params, self.num_envs, axis=0)
-            if params.shape[0] not in (self.num_envs, int(mask.sum())):
-                raise ValueError(f"params must have {self.num_envs} rows (or one per reset env), got {params.shape[0]}")
-            if params.shape[0] != self.num_envs:  # one row per reset env, in order
-                full = self._params.copy()
-                full[mask] = params
-                params = full
+        mask, params = reset_rows(options, self.num_envs, validate, self._params,
+                                  lambda n: self.np_random.uniform(RANDOM_PARAMS_LOW, RANDOM_PARAMS_HIGH, size=(n, 4)))
         self._params[mask] = params[mask]
         reset_batch(self._state, self._params, mask, self._obs)
         self._terminated[mask] = False
@@ -77,12 +58,7 @@ class CutInVectorEnv(VectorEnv):
         return self._obs.copy(), self._info()
 
     def step(self, actions):
-        actions = np.asarray(actions, dtype=np.float64).reshape(self.num_envs, -1)
-        if actions.shape[1] != 1:
-            raise ValueError(f"actions must have shape ({self.num_envs}, 1), got {np.shape(actions)}")
-        if not np.isfinite(actions).all():
-            raise ValueError("actions must be finite ego accelerations [m/s^2]")
-        accel = np.ascontiguousarray(clip_acceleration(actions[:, 0]))  # to the action space, as the single env
+        accel = ego_accelerations(actions, self.num_envs)
         step_batch(self._state, accel, self.early_termination, self._obs, self._step_term, self._step_trunc)
         rewards = np.where(self._step_term & (self._state[:, COLLIDED] != 0.0), -1.0, 0.0)
         self._terminated |= self._step_term
@@ -98,6 +74,47 @@ class CutInVectorEnv(VectorEnv):
             "done": s[:, DONE] != 0.0,
             "params": self._params.copy(),
         }
+
+
+def reset_rows(options: dict | None, num_envs: int, validate, current: np.ndarray, draw) -> tuple[np.ndarray, np.ndarray]:
+    """(mask (n,) of the runs to reset, their parameters (n, k)) from a vector env's reset options.
+
+    options: {"params": X} (n rows, one row for all, or one per reset run, in order) and/or {"reset_mask": m};
+    validate: the scenario's parameter check; current: the parameters the runs have now; draw(n): n random rows
+    (the env's seeded RNG) when no params are given. Unknown options are refused.
+    """
+    options = dict(options or {})
+    mask = np.ones(num_envs, dtype=bool)
+    if "reset_mask" in options:
+        mask = np.asarray(options.pop("reset_mask"), dtype=bool)
+        if mask.shape != (num_envs,):
+            raise ValueError(f"reset_mask must have shape ({num_envs},), got {mask.shape}")
+    params = options.pop("params", None)
+    if options:
+        raise ValueError(f"unknown reset options {sorted(options)}; known: params, reset_mask")
+    if params is None:
+        return mask, draw(num_envs)
+    params = validate(params)
+    if params.shape[0] == 1:
+        params = np.repeat(params, num_envs, axis=0)
+    if params.shape[0] not in (num_envs, int(mask.sum())):
+        raise ValueError(f"params must have {num_envs} rows (or one per reset env), got {params.shape[0]}")
+    if params.shape[0] != num_envs:  # one row per reset env, in order
+        full = current.copy()
+        full[mask] = params
+        params = full
+    return mask, params
+
+
+def ego_accelerations(actions, num_envs: int) -> np.ndarray:
+    """A vector env's actions (n, 1) as the (n,) ego accelerations [m/s^2] applied: finite, clipped to the action
+    space as the single env clips them."""
+    actions = np.asarray(actions, dtype=np.float64).reshape(num_envs, -1)
+    if actions.shape[1] != 1:
+        raise ValueError(f"actions must have shape ({num_envs}, 1), got {np.shape(actions)}")
+    if not np.isfinite(actions).all():
+        raise ValueError("actions must be finite ego accelerations [m/s^2]")
+    return np.ascontiguousarray(clip_acceleration(actions[:, 0]))
 
 
 def run_policy(X: np.ndarray, policy, early_termination: bool | None = None) -> dict[str, np.ndarray]:
