@@ -11,6 +11,7 @@ import numpy as np
 from numba import njit
 
 from envs.observation import OBS_FIELDS as CUT_IN_OBS_FIELDS
+from envs.params import check_parameters, valid_rows  # noqa: F401  (valid_rows: part of this module's API)
 from envs.physics import LENGTH_M, WIDTH_M
 
 OBS_FIELDS: tuple[str, ...] = CUT_IN_OBS_FIELDS + (
@@ -80,37 +81,5 @@ def write_perceived(out: np.ndarray, x_e: float, v_e: float, a_e: float, x_o: fl
 def validate_params(X, names: tuple[str, ...], units: tuple[str, ...], strictly_positive: tuple[bool, ...],
                     scenario: str, copy: bool = True) -> np.ndarray:
     """Parameter vectors as C-contiguous float64 (n, d) (one vector (d,) too), or a ValueError naming the first
-    offending parameter, its row and the scenario. Positive (or >= 0 where not strict) and finite."""
-    d = len(names)
-    try:
-        arr = np.array(X, dtype=np.float64, order="C", copy=True if copy else None)
-    except (TypeError, ValueError):
-        raise ValueError(f"{scenario} parameters must be numeric {names}, got {X!r}") from None
-    if arr.ndim == 1:
-        arr = arr[None, :]
-    if arr.ndim != 2 or arr.shape[1] != d:
-        raise ValueError(f"{scenario} parameters must be {d} values {names} per scenario, got shape {np.shape(X)}")
-    strict = np.array(strictly_positive)
-    ok = valid_rows(arr, strict)
-    if not ok.all():
-        row = int(np.flatnonzero(~ok)[0])
-        for k, name in enumerate(names):
-            value = arr[row, k]
-            if not np.isfinite(value):
-                problem = "must be finite"
-            elif strict[k] and value <= 0:
-                problem = "must be > 0"
-            elif value < 0:
-                problem = "must be >= 0"
-            else:
-                continue
-            where = f" (row {row})" if arr.shape[0] > 1 else ""
-            raise ValueError(f"{scenario} {name}{where} {problem} [{units[k]}], got {float(value)!r}")
-    return arr
-
-
-def valid_rows(X: np.ndarray, strict: np.ndarray) -> np.ndarray:
-    """Row-wise: finite, > 0 where strict, >= 0 elsewhere. X (n, d) -> (n,) bool."""
-    with np.errstate(invalid="ignore"):
-        positive = np.where(strict, X > 0, X >= 0)
-    return np.all(np.isfinite(X) & positive, axis=1)
+    offending parameter, its row and the scenario (envs.params.check_parameters)."""
+    return check_parameters(X, names, units, strictly_positive, label=scenario, copy=copy)
