@@ -636,7 +636,7 @@ class Assessor:
             lo, hi = sampling.clopper_pearson(k, n) if k else (0.0, sampling.zero_hits_upper(n))
             if (k and (hi - lo) / 2 <= target * k / n) or n_next <= 0:
                 break
-            n_next = max(n_next, 1000)
+            n_next = min(max(n_next, 1000), cap - n_used)  # no extension smaller than 1000 runs, none past the cap
         X = np.concatenate([x for x, _ in parts])
         out = pd.concat([o for _, o in parts], ignore_index=True)
         collided = out["collision"].to_numpy()
