@@ -2,10 +2,8 @@
 
 from __future__ import annotations
 
-import importlib.util
 import math
 import warnings
-from pathlib import Path
 
 import numpy as np
 import pandas as pd
@@ -15,11 +13,7 @@ from scipy import stats
 from scenario_risk import Assessor, RiskEstimate
 from scenario_risk.assessor import Adaptive, ImportanceSampling, RiskWarning
 
-_spec = importlib.util.spec_from_file_location(
-    "validate_estimators", Path(__file__).resolve().parents[1] / "scripts" / "validate_estimators.py"
-)
-validation = importlib.util.module_from_spec(_spec)
-_spec.loader.exec_module(validation)
+from scenario_risk.validation import analytic as validation
 Problem, DENSITY = validation.Problem, validation.DENSITY
 
 

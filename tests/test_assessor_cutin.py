@@ -2,10 +2,8 @@
 
 from __future__ import annotations
 
-import importlib.util
 import math
 import warnings
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -15,10 +13,7 @@ from scenario_risk.assessor import RiskWarning
 from scenario_risk.sampling import sample_valid
 
 
-_spec = importlib.util.spec_from_file_location(
-    "validate_cutin", Path(__file__).resolve().parents[1] / "scripts" / "validate_cutin.py")
-validate_cutin = importlib.util.module_from_spec(_spec)
-_spec.loader.exec_module(validate_cutin)
+from scenario_risk.validation import cutin as validate_cutin
 
 
 def estimate(density, method, seed=0):

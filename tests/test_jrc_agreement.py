@@ -1,25 +1,24 @@
 """Agreement with the JRC reference code (ec-jrc/JRC-FSM), run in the test from a local git snapshot.
 
-The JRC code is not part of this project; where no snapshot is found (JRC_FSM=path, default the fetch tool's
-mirror) the test is skipped. scripts/compare_jrc.py is the full comparison (docs/benchmarks/compare_jrc.txt).
+The JRC code (EUPL-1.2) is not part of this project and is not shipped: set JRC_FSM to a git snapshot or checkout
+of it to run this test; without it the test is skipped. scripts/compare_jrc.py is the full comparison
+(docs/benchmarks/compare_jrc.txt).
 """
 
 from __future__ import annotations
 
 import os
-import sys
 from pathlib import Path
 
 import numpy as np
 import pytest
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "scripts"))
-import compare_jrc  # noqa: E402
+import envs
+from scenario_risk.validation import jrc as compare_jrc
 
-import envs  # noqa: E402
-
-JRC_PATH = os.environ.get("JRC_FSM", compare_jrc.DEFAULT_JRC)
-pytestmark = pytest.mark.skipif(not Path(JRC_PATH).exists(), reason=f"no JRC-FSM snapshot at {JRC_PATH}")
+JRC_PATH = os.environ.get("JRC_FSM", "")
+pytestmark = pytest.mark.skipif(not (JRC_PATH and Path(JRC_PATH).exists()),
+                                reason="the JRC reference code is not shipped (EUPL): set JRC_FSM to a snapshot of it")
 
 
 @pytest.fixture(scope="module")
