@@ -44,6 +44,7 @@ import pandas as pd
 from scipy import special
 
 from scenario_risk import sampling
+from scenario_risk.empirical import Empirical, disagreement
 from scenario_risk.sampling import Density, Estimate, Mixture
 
 METHODS = ("auto", "adaptive", "paper")
@@ -171,7 +172,9 @@ class RiskEstimate:
     estimate), rel_error (the precision aimed for, or None) and target_met, bootstrap (P under B refits of the
     density: the data uncertainty, or None), runs (every simulated run: stage, parameters, outcomes,
     log-densities, weight), importance_density (the density the final IS stage drew from; None for crude MC),
-    scenario and driver (the built-in ones simulated; None for a user's simulator, driver None for a policy).
+    scenario and driver (the built-in ones simulated; None for a user's simulator, driver None for a policy),
+    empirical (`Empirical`: the data points the density was fitted on simulated themselves, "k of n collide" with
+    its exact interval; None unless asked for with estimate(..., empirical=True)).
     """
 
     probability: float
@@ -203,6 +206,7 @@ class RiskEstimate:
     collisions_final: int = 0
     scenario: str | None = None
     driver: str | None = None
+    empirical: Empirical | None = None
 
     @property
     def ci_low(self) -> float:
@@ -280,7 +284,14 @@ class RiskEstimate:
             tci = self.total_ci
             d["total_std_error"] = self.total_std_error
             d["total_ci_low"], d["total_ci_high"] = (None, None) if tci is None else tci
+        if self.empirical is not None:
+            d["empirical"] = self.empirical.to_dict()
         return d
+
+    @property
+    def widest_ci(self) -> tuple[float, float]:
+        """The widest interval the answer gives: the combined one with bootstrap refits, else the simulation's."""
+        return self.total_ci or self.ci
 
     def summary(self, per: str = "scenario") -> str:
         """A few readable lines: the answer, what its interval is, and whether it is vouched for.
@@ -308,6 +319,8 @@ class RiskEstimate:
             lines.append(f"  data (density) uncertainty: std. error {self.bootstrap_std:.2g} over "
                          f"{len(self.bootstrap)} bootstrap refits of the density")
             lines.append(f"  combined (simulation + data) 95 % interval [{tlo:.3g}, {thi:.3g}]")
+        if self.empirical is not None:
+            lines.append(f"  {self.empirical.line()} ({self.empirical.n} more simulations)")
         if self.reliable:
             lines.append("  the simulation interval is reliable: it covers the P of the given density in about 95 % "
                          "of runs")
@@ -580,6 +593,7 @@ class Assessor:
         n_bootstrap: int = 0,
         data: np.ndarray | None = None,
         refit: Callable[[np.ndarray], Density] | None = None,
+        empirical: bool = False,
     ) -> RiskEstimate:
         """P(collision) for x ~ density truncated to the valid set.
 
@@ -594,7 +608,39 @@ class Assessor:
         max_simulations: cap on all runs (default 1e7); target_met says whether the target was reached.
         n_bootstrap, data, refit: data uncertainty: refit(resample of data) B times and re-weight the same final
         runs with each refitted density (data: the (m, d) sample the density was fitted on).
+        empirical: also simulate the m data points themselves (m more runs, not in n_simulations): est.empirical,
+        "k of m collide" with its exact interval, and a warning where it and the widest interval do not overlap.
         """
+        if empirical and data is None:
+            raise ValueError("empirical=True needs the data the density was fitted on (data=)")
+        est = self._estimate(density, method, n_mc, n_critical, n_is, seed, options=options, rel_error=rel_error,
+                             max_simulations=max_simulations, n_bootstrap=n_bootstrap, data=data, refit=refit)
+        if not empirical:
+            return est
+        data = np.asarray(data, dtype=float)
+        inside = np.asarray(self.valid(data), dtype=bool)
+        emp = Empirical.from_outcomes(self.simulate(data[inside])["collision"].to_numpy(), int((~inside).sum()))
+        message = disagreement(est.widest_ci, emp, "the density-based answer's widest")
+        if message is not None:
+            warnings.warn(message, RiskWarning, stacklevel=2)
+        return replace(est, empirical=emp, warnings=est.warnings + ((message,) if message else ()))
+
+    def _estimate(
+        self,
+        density: Density,
+        method: str = "auto",
+        n_mc: int = 10_000,
+        n_critical: int = 200,
+        n_is: int = 10_000,
+        seed: int | np.random.Generator | None = 0,
+        *,
+        options: Adaptive | None = None,
+        rel_error: float | None = None,
+        max_simulations: int | None = None,
+        n_bootstrap: int = 0,
+        data: np.ndarray | None = None,
+        refit: Callable[[np.ndarray], Density] | None = None,
+    ) -> RiskEstimate:
         if method not in METHODS:
             raise ValueError(f"unknown method {method!r}; choose one of {', '.join(METHODS)}")
         budget = ImportanceSampling(n_mc, n_critical, n_is)

@@ -248,3 +248,37 @@ def plot_comparison(table: pd.DataFrame, reference: str, title: str = ""):
     if title:
         fig.suptitle(title)
     return fig
+
+
+def plot_smoothing(est, title: str = "", truth: float | None = None):
+    """P against the squared smoothing bandwidth: the plain answers at h1 and h2, the line through them to h = 0
+    (the smoothed estimate with its interval) and the empirical estimate at h = 0 with its exact interval."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    h1, h2 = est.bandwidths
+    fig, ax = plt.subplots(figsize=(7.0, 5.6))
+    x = np.array([0.0, h1**2, h2**2])
+    ax.plot(x, [est.probability, *est.plain], "-", color="tab:blue", lw=1.2,
+            label="linear in h^2 through the two bandwidths")
+    ax.plot(x[1:], est.plain, "o", color="tab:blue", label="P at bandwidth h (log-space KDE of the data)")
+    lo, hi = est.ci
+    ax.errorbar([0.0], [est.probability], yerr=[[est.probability - lo], [hi - est.probability]], fmt="s",
+                color="tab:blue", capsize=5, label=f"smoothed estimate at h = 0, 95 % [{lo:.3g}, {hi:.3g}]")
+    if est.empirical is not None:
+        e = est.empirical
+        elo, ehi = e.ci
+        ax.errorbar([-0.004 * h2**2 * 10], [e.probability], yerr=[[e.probability - elo], [ehi - e.probability]],
+                    fmt="D", color="tab:orange", capsize=5,
+                    label=f"empirical: {e.collisions} of {e.n} collide, exact 95 % [{elo:.3g}, {ehi:.3g}]")
+    if truth is not None:
+        ax.axhline(truth, color="k", ls="--", lw=1, label=f"true P of the world {truth:.3g}")
+    ax.set_xlabel("squared smoothing bandwidth h^2 (scaled log units)")
+    ax.set_ylabel("P(collision) per event")
+    ax.set_ylim(bottom=0)
+    ax.set_title(title, fontsize=9)
+    ax.legend(fontsize=7, loc="upper center", bbox_to_anchor=(0.5, -0.14), ncol=2)
+    fig.tight_layout()
+    return fig

@@ -11,7 +11,7 @@ import pytest
 
 from scenario_risk.cli import main
 
-SMALL = ["--n-mc", "2000", "--n-critical", "50", "--n-is", "2000", "--quiet"]
+SMALL = ["--density", "kde", "--n-mc", "2000", "--n-critical", "50", "--n-is", "2000", "--quiet"]
 
 
 @pytest.fixture(scope="module")
@@ -86,20 +86,20 @@ def test_bundled_data_prints_the_true_probability(capsys):
     [
         (["--data", "/no/such/file.csv"], "no such file"),
         (["--data", "{bad_column}"], "lateral_speed"),
-        (["--n-mc", "100", "--n-critical", "200"], "must not exceed"),
+        (["--density", "kde", "--n-mc", "100", "--n-critical", "200"], "must not exceed"),
         (["--n-mc", "0"], "--n-mc"),
         (["--n-is", "-5"], "--n-is"),
         (["--n-critical", "abc"], "--n-critical"),
         (["--density", "gmm"], "--density"),
         (["--bootstrap", "-1"], "--bootstrap"),
         (["--wide-kernel", "cauchy"], "--wide-kernel"),
-        (["--n-critical", "5"], "--n-critical 5: the importance density is a KDE"),
+        (["--density", "kde", "--n-critical", "5"], "--n-critical 5: the importance density is a KDE"),
         (["--rel-error", "0"], "--rel-error"),
         (["--rel-error", "1"], "--rel-error"),
         (["--rel-error", "-0.1"], "--rel-error"),
         (["--rel-error", "nan"], "--rel-error"),
-        (["--max-simulations", "5000"], "below the crude Monte Carlo stage"),
-        (["--method", "adaptive", "--max-simulations", "15000"], "below the budget"),
+        (["--density", "kde", "--max-simulations", "5000"], "below the crude Monte Carlo stage"),
+        (["--density", "kde", "--method", "adaptive", "--max-simulations", "15000"], "below the budget"),
     ],
 )
 def test_bad_input_exit_2_one_line_nothing_written(argv, needle, tmp_path, capsys):
@@ -121,16 +121,17 @@ def test_out_is_a_file_is_refused(table, tmp_path, capsys):
 
 
 def test_console_entry_point_bad_input():
-    proc = subprocess.run([sys.executable, "-m", "scenario_risk", "assess", "--n-mc", "10", "--n-critical", "20"],
+    proc = subprocess.run([sys.executable, "-m", "scenario_risk", "assess", "--density", "kde", "--n-mc", "10",
+                           "--n-critical", "20"],
                           capture_output=True, text=True, timeout=120)
     assert proc.returncode == 2
     assert proc.stderr.strip().count("\n") == 0 and "--n-critical" in proc.stderr and proc.stdout == ""
 
 
-def test_default_output_shows_simulation_data_and_combined_intervals(capsys):
+def test_kde_output_shows_simulation_data_and_combined_intervals(capsys):
     # the default on the bundled data: crude MC to +-5 % (exact interval), the data uncertainty from bootstrap
     # refits of the KDE beside it, and a combined interval that holds both
-    rc, out, err = run_cli(["--json", "--quiet"], capsys)
+    rc, out, err = run_cli(["--density", "kde", "--json", "--quiet"], capsys)
     assert rc == 0, err
     s = json.loads(out)
     assert s["estimator"] == "crude MC" and s["method"] == "auto" and s["target_met"]
@@ -139,7 +140,7 @@ def test_default_output_shows_simulation_data_and_combined_intervals(capsys):
     total = (s["std_error"] ** 2 + s["bootstrap"]["std"] ** 2) ** 0.5
     assert s["total_ci_low"] < s["ci_low"] and s["total_ci_high"] > s["ci_high"]
     assert s["total_ci_high"] == pytest.approx(s["probability"] + 1.959963984540054 * total, rel=1e-12)
-    rc, out, _ = run_cli(["--quiet", "--bootstrap", "3"], capsys)
+    rc, out, _ = run_cli(["--density", "kde", "--quiet", "--bootstrap", "3"], capsys)
     assert rc == 0
     for text in ("P(collision) per cut-in", "exact binomial", "data (density) uncertainty", "combined",
                  "choice of density estimator"):
@@ -147,12 +148,13 @@ def test_default_output_shows_simulation_data_and_combined_intervals(capsys):
 
 
 def test_rel_error_target_is_reached_and_the_cap_is_reported(table, capsys):
-    rc, out, err = run_cli(["--data", str(table), "--quiet", "--json", "--bootstrap", "0", "--rel-error", "0.2"],
+    rc, out, err = run_cli(["--data", str(table), "--density", "kde", "--quiet", "--json", "--bootstrap", "0",
+                            "--rel-error", "0.2"],
                            capsys)
     assert rc == 0, err
     s = json.loads(out)
     assert s["target_met"] and (s["ci_high"] - s["ci_low"]) / 2 <= 0.2 * s["probability"]
-    rc, out, err = run_cli(["--data", str(table), "--quiet", "--bootstrap", "0", "--rel-error", "0.01",
+    rc, out, err = run_cli(["--data", str(table), "--density", "kde", "--quiet", "--bootstrap", "0", "--rel-error", "0.01",
                             "--max-simulations", "20000"], capsys)
     assert rc == 0, err
     assert "precision target +-1 % not reached" in out
@@ -164,10 +166,12 @@ def test_real_tno_cut_ins_with_a_fixed_lateral_speed(capsys, tmp_path):
     import scenario_risk
 
     tno = Path(scenario_risk.__file__).parent / "data" / "bundled" / "tno_cutins.csv"
-    rc, out, err = run_cli(["--data", str(tno), "--quiet", "--json", "--bootstrap", "0", "--rel-error", "0.2"],
+    rc, out, err = run_cli(["--data", str(tno), "--density", "kde", "--quiet", "--json", "--bootstrap", "0",
+                            "--rel-error", "0.2"],
                            capsys)
     assert rc == 2 and "--lateral-speed V" in err and len(err.strip().splitlines()) == 1
-    rc, out, err = run_cli(["--data", str(tno), "--lateral-speed", "1.0", "--quiet", "--json", "--bootstrap", "0",
+    rc, out, err = run_cli(["--data", str(tno), "--density", "kde", "--lateral-speed", "1.0", "--quiet", "--json",
+                            "--bootstrap", "0",
                             "--rel-error", "0.2"], capsys)
     assert rc == 0, err
     s = json.loads(out)
@@ -242,10 +246,79 @@ def test_bad_scenario_input_exit_2_one_line_nothing_written(argv, needle, lead_b
 def test_bundled_set_of_another_scenario_prints_the_drivers_true_probability(capsys):
     from scenario_risk.data import bundled, world
 
-    rc, out, err = run_cli(["--scenario", "cut-out", "--driver", "cc_human", "--quiet", "--json", "--bootstrap", "0",
+    rc, out, err = run_cli(["--scenario", "cut-out", "--driver", "cc_human", "--density", "kde", "--quiet", "--json",
+                            "--bootstrap", "0",
                             "--rel-error", "0.2"], capsys)
     assert rc == 0, err
     s = json.loads(out)
     assert s["data"] == "bundled" and s["n_data"] == len(bundled(scenario="cut-out"))
     assert s["true_probability"] == world("cut-out").true_probability_of("cc_human")
     assert s["true_probability"] != world("cut-out").true_probability_of("fsm")  # the driver's own, not the FSM's
+
+
+# --- the default: the smoothed estimator, with the empirical estimate beside it --------------------------------
+
+
+def _near_misses(n: int) -> pd.DataFrame:
+    """Cut-ins of the world that do not collide but would with a 10 % shorter gap: a data set whose smoothed
+    neighbourhoods collide often while no data point does."""
+    import envs
+    from scenario_risk.data import SyntheticWorld
+
+    X = SyntheticWorld().sample(400_000, rng=5)
+    closer = X.copy()
+    closer[:, 3] *= 0.9
+    near = ~envs.rollout(X)["collision"] & envs.rollout(closer)["collision"]
+    assert near.sum() >= n
+    return pd.DataFrame(X[near][:n], columns=["ego_speed", "cutin_speed", "lateral_speed", "distance"])
+
+
+def test_default_is_the_smoothed_estimate_with_the_empirical_beside_it(capsys):
+    import envs
+    from scenario_risk.data import bundled
+
+    rc, out, err = run_cli(["--json", "--quiet"], capsys)
+    assert rc == 0, err
+    s = json.loads(out)
+    k = int(envs.rollout(bundled()[["ego_speed", "cutin_speed", "lateral_speed", "distance"]].to_numpy())
+            ["collision"].sum())  # oracle: the data points run one batch through the fused rollout
+    assert s["density"] == "smoothed" and s["estimator"].startswith("smoothed data")
+    assert s["empirical"]["collisions"] == k and s["empirical"]["n"] == 2916
+    assert s["empirical"]["probability"] == k / 2916 and s["ci_low"] <= s["probability"] <= s["ci_high"]
+    assert s["target_met"] and s["sim_rel_half_width"] <= 0.05 and s["warnings"] == []
+    for key in ("probability", "std_error", "ci_low", "ci_high", "n_mc", "n_is"):
+        assert key in s
+    rc, out, err = run_cli(["--quiet"], capsys)
+    assert rc == 0, err
+    assert f"empirical (each of the 2916 cut-ins in the data simulated as it is): {k} of 2916 collide" in out
+    assert "data and simulation together" in out and "warning" not in out
+
+
+def test_default_warns_in_one_line_when_the_answer_and_the_empirical_disagree(tmp_path, capsys):
+    path = tmp_path / "near.csv"
+    _near_misses(120).to_csv(path, index=False)
+    rc, out, err = run_cli(["--data", str(path), "--quiet"], capsys)
+    assert rc == 0, err
+    lines = [ln for ln in out.splitlines() if "warning:" in ln]
+    assert len(lines) == 1 and "0 of 120 data points collide" in lines[0] and "disagree" in lines[0]
+    assert "0 of 120 collide" in out
+    rc, out, err = run_cli(["--data", str(path), "--quiet", "--json"], capsys)
+    s = json.loads(out)
+    assert s["ci_low"] > s["empirical"]["ci_high"] and len(s["warnings"]) == 1
+    rc, out, err = run_cli(["--data", str(path), "--quiet", "--density", "kde"], capsys)  # the plain KDE too
+    assert rc == 0, err
+    assert any("disagree" in ln for ln in out.splitlines() if "warning:" in ln)
+
+
+def test_no_empirical_skips_it_and_density_options_need_a_density(table, capsys):
+    rc, out, err = run_cli(["--data", str(table), "--quiet", "--json", "--no-empirical"], capsys)
+    assert rc == 0, err
+    assert json.loads(out)["empirical"] is None
+    rc, out, err = run_cli(["--data", str(table), *SMALL, "--json", "--no-empirical", "--bootstrap", "0"], capsys)
+    assert rc == 0, err
+    assert "empirical" not in json.loads(out)
+    rc, out, err = run_cli(["--data", str(table), *SMALL, "--json", "--bootstrap", "0"], capsys)
+    assert json.loads(out)["empirical"]["n"] == 600
+    for flag in (["--method", "paper"], ["--n-is", "500"], ["--bootstrap", "3"], ["--max-simulations", "100"]):
+        rc, out, err = run_cli(["--data", str(table), "--quiet", *flag], capsys)
+        assert rc == 2 and len(err.strip().splitlines()) == 1 and flag[0] in err and "Traceback" not in err

@@ -62,7 +62,7 @@ def test_loader_warns_with_risk_warning_and_the_command_prints_one_line(tmp_path
         load_ok = bundled()
         assert warn_implausible(load_ok[list(PARAM_NAMES)].to_numpy()) == []
     proc = subprocess.run([sys.executable, "-m", "scenario_risk", "assess", "--data", str(path), "--quiet",
-                           "--n-mc", "1000", "--n-critical", "50", "--n-is", "1000", "--method", "adaptive",
+                           "--density", "kde", "--n-mc", "1000", "--n-critical", "50", "--n-is", "1000", "--method", "adaptive",
                            "--bootstrap", "0", "--json"],
                           capture_output=True, text=True)
     assert proc.returncode == 0, proc.stderr

@@ -15,7 +15,7 @@ from scenario_risk.errors import InputError
 from scenario_risk.policy import load_policy
 
 ROOT = Path(__file__).resolve().parents[1]
-SMALL = ["--n-mc", "2000", "--n-critical", "50", "--n-is", "2000", "--method", "adaptive", "--bootstrap", "0", "--quiet",
+SMALL = ["--density", "kde", "--n-mc", "2000", "--n-critical", "50", "--n-is", "2000", "--method", "adaptive", "--bootstrap", "0", "--quiet",
          "--json"]
 
 IDM_FILE = textwrap.dedent('''

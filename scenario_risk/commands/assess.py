@@ -15,7 +15,10 @@ from scenario_risk.commands.common import (check_out, load_parameters, load_redu
                                             positive_speed, whole_number)
 from scenario_risk.errors import InputError
 
-DENSITIES = ("kde", "nf")
+DENSITIES = ("smoothed", "kde", "nf")
+# smoothed (the default): P of the world from the data, each data point's kernel neighbourhood simulated and
+# extrapolated to zero bandwidth (scenario_risk.smoothed); kde and nf: the paper's plain estimators, P under the
+# fitted density (the study needs them).
 # Bootstrap refits by default: the KDE keeps the full-data bandwidth (20 refits cost about a second;
 # scripts/bench_bootstrap.py compares the spread with bandwidths searched anew); a flow refit costs seconds.
 DEFAULT_BOOTSTRAP = {"kde": 20, "nf": 5}
@@ -53,9 +56,16 @@ def register(subparsers) -> None:
                    help="cut-in only; for a table without lateral speeds (the shipped TNO cut-ins): every cut-in at "
                         "this lateral speed [m/s]; the density is then fitted on ego_speed, cutin_speed, distance and P is "
                         "P(collision | lateral speed V)")
-    p.add_argument("--density", choices=DENSITIES, default="kde", help="exposure density (default kde)")
-    p.add_argument("--method", choices=("auto", "adaptive", "paper"), default="auto",
-                   help="auto (default): crude Monte Carlo where it affords the precision target (exact interval), "
+    p.add_argument("--density", choices=DENSITIES, default="smoothed",
+                   help="smoothed (default): P of the world behind the data: each data point's kernel neighbourhood "
+                        "simulated at two bandwidths and extrapolated to zero, with one interval for data and "
+                        "simulation together; kde, nf: the paper's plain estimators, P under the fitted density "
+                        "(KDE or normalizing flow), whose smoothing bias no interval holds")
+    p.add_argument("--no-empirical", dest="empirical", action="store_false",
+                   help="skip the empirical estimate (the data points simulated themselves: n more runs, printed "
+                        "beside the answer by default)")
+    p.add_argument("--method", choices=("auto", "adaptive", "paper"), default=None,
+                   help="kde and nf only; auto (default): crude Monte Carlo where it affords the precision target (exact interval), "
                         "else adaptive; adaptive: staged, defensive importance sampling; paper: the study's "
                         "one-stage procedure")
     p.add_argument("--rel-error", type=_fraction, default=None, metavar="R",
@@ -63,14 +73,15 @@ def register(subparsers) -> None:
                         "adaptive and paper: their fixed budget unless given)")
     p.add_argument("--max-simulations", type=whole_number(1), default=None, metavar="N",
                    help="cap on all simulations (default 1e7); the output says when it stopped the run first")
-    p.add_argument("--wide-kernel", choices=("gaussian", "student"), default="gaussian",
-                   help="adaptive: kernels of the wide defensive component (default gaussian); student (t, 3 "
+    p.add_argument("--wide-kernel", choices=("gaussian", "student"), default=None,
+                   help="kde and nf only; adaptive: kernels of the wide defensive component (default gaussian); student (t, 3 "
                         "degrees of freedom) suits exposure densities with power-law tails, not a KDE's")
-    p.add_argument("--n-mc", type=whole_number(1), default=10_000, help="crude Monte Carlo runs (default 10000)")
-    p.add_argument("--n-critical", type=whole_number(1), default=200, help="critical runs for the IS density (default 200)")
-    p.add_argument("--n-is", type=whole_number(1), default=10_000, help="importance-sampling runs (default 10000)")
+    p.add_argument("--n-mc", type=whole_number(1), default=None, help="kde and nf only: crude Monte Carlo runs (default 10000)")
+    p.add_argument("--n-critical", type=whole_number(1), default=None,
+                   help="kde and nf only: critical runs for the IS density (default 200)")
+    p.add_argument("--n-is", type=whole_number(1), default=None, help="kde and nf only: importance-sampling runs (default 10000)")
     p.add_argument("--bootstrap", type=whole_number(0), default=None, metavar="B",
-                   help="refit the density on B bootstrap resamples of the data and re-weight the same runs: the "
+                   help="kde and nf only: refit the density on B bootstrap resamples of the data and re-weight the same runs: the "
                         f"data uncertainty, shown beside the simulation's with a combined interval (default "
                         f"{DEFAULT_BOOTSTRAP['kde']} for kde, with its bandwidth kept, {DEFAULT_BOOTSTRAP['nf']} for "
                         "nf; 0: off)")
@@ -122,10 +133,30 @@ def _refitter(kind: str, density, seed: int):
     return lambda X: NormalizingFlow(seed=next(seeds)).fit(X)
 
 
+# Options of the density-based answer (--density kde | nf) and their defaults; the smoothed estimator has none.
+DENSITY_OPTIONS = {"method": "auto", "wide_kernel": "gaussian", "n_mc": 10_000, "n_critical": 200, "n_is": 10_000,
+                   "bootstrap": None}
+
+
+def _density_options(args: argparse.Namespace) -> None:
+    """Refuse a density-based option with the smoothed estimator (it would be silently unused); fill the defaults."""
+    if args.density == "smoothed":
+        given = [k for k in DENSITY_OPTIONS if getattr(args, k) is not None]
+        if given:
+            flag = "--" + given[0].replace("_", "-")
+            raise InputError(f"{flag} is an option of the density-based answer: add --density kde (or nf); the "
+                             "default smoothed estimator simulates the data points' neighbourhoods and has no such "
+                             "stage")
+    for k, v in DENSITY_OPTIONS.items():
+        if getattr(args, k) is None:
+            setattr(args, k, v)
+
+
 def run(args: argparse.Namespace) -> int:
-    from scenario_risk.assessor import Assessor, ImportanceSampling, RiskWarning
+    from scenario_risk.assessor import ImportanceSampling, RiskWarning
 
     t_start = time.perf_counter()
+    _density_options(args)
     try:
         ImportanceSampling(args.n_mc, args.n_critical, args.n_is)
     except ValueError as exc:
@@ -137,15 +168,14 @@ def run(args: argparse.Namespace) -> int:
             and args.max_simulations < args.n_mc + args.n_is):
         raise InputError(f"--max-simulations {args.max_simulations} is below the budget --n-mc + --n-is = "
                          f"{args.n_mc + args.n_is}")
-    n_boot = DEFAULT_BOOTSTRAP[args.density] if args.bootstrap is None else args.bootstrap
+    n_boot = DEFAULT_BOOTSTRAP.get(args.density, 0) if args.bootstrap is None else args.bootstrap
     check_out(args.out)
     policy = _policy(args.policy, args.scenario)
     fixed = None
     if args.lateral_speed is not None and args.scenario != "cut-in":
         raise InputError(f"--lateral-speed is for the cut-in only, not the {args.scenario} scenario")
     if args.lateral_speed is not None:
-        from scenario_risk.assessor import FAST_CRUDE_LIMIT
-        from scenario_risk.fixed_lateral_speed import REDUCED_NAMES, FixedLateralSpeed
+        from scenario_risk.fixed_lateral_speed import FixedLateralSpeed
 
         if args.data is None:
             raise InputError("--lateral-speed needs --data: a table without lateral speeds (the bundled data have "
@@ -163,6 +193,8 @@ def run(args: argparse.Namespace) -> int:
                          f"which needs at least d + 2 = {X.shape[1] + 2} of them in d = {X.shape[1]} dimensions")
     progress = not args.quiet
     say = (lambda msg: print(msg, file=sys.stderr)) if progress else (lambda msg: None)
+    if args.density == "smoothed":
+        return _run_smoothed(args, X, policy, fixed, progress, say, t_start)
 
     fit = _fitter(args.density, args.seed, progress)
     say(f"fitting {args.density} on {len(X)} {_events(args.scenario)} ...")
@@ -170,12 +202,7 @@ def run(args: argparse.Namespace) -> int:
     density = fit(X)
     t_fit = time.perf_counter() - t0
 
-    if fixed is not None:  # the fused rollout at the fixed lateral speed: as fast as the default simulator
-        assessor = Assessor(simulator=fixed.simulate, valid=fixed.valid, param_names=REDUCED_NAMES,
-                            progress=progress, crude_limit=FAST_CRUDE_LIMIT)
-    else:
-        assessor = Assessor(scenario=args.scenario, driver=None if policy is not None else (args.driver or "fsm"),
-                            progress=progress, policy=policy)
+    assessor = _assessor(args, policy, fixed, progress)
     t0 = time.perf_counter()
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", RiskWarning)  # they are in the summary
@@ -183,8 +210,8 @@ def run(args: argparse.Namespace) -> int:
             density, method=args.method, n_mc=args.n_mc, n_critical=args.n_critical, n_is=args.n_is,
             seed=args.seed, options=replace(assessor.default_options, wide_kernel=args.wide_kernel),
             rel_error=args.rel_error,
-            max_simulations=args.max_simulations, n_bootstrap=n_boot, data=X if n_boot else None,
-            refit=_refitter(args.density, density, args.seed) if n_boot else None,
+            max_simulations=args.max_simulations, n_bootstrap=n_boot, data=X if n_boot or args.empirical else None,
+            refit=_refitter(args.density, density, args.seed) if n_boot else None, empirical=args.empirical,
         )
     t_est = time.perf_counter() - t0
 
@@ -216,6 +243,112 @@ def run(args: argparse.Namespace) -> int:
     else:
         print(_text(est, summary, args))
     return 0
+
+
+def _assessor(args, policy, fixed, progress: bool):
+    from scenario_risk.assessor import Assessor
+
+    if fixed is not None:  # the fused rollout at the fixed lateral speed: as fast as the default simulator
+        from scenario_risk.assessor import FAST_CRUDE_LIMIT
+        from scenario_risk.fixed_lateral_speed import REDUCED_NAMES
+
+        return Assessor(simulator=fixed.simulate, valid=fixed.valid, param_names=REDUCED_NAMES, progress=progress,
+                        crude_limit=FAST_CRUDE_LIMIT)
+    return Assessor(scenario=args.scenario, driver=None if policy is not None else (args.driver or "fsm"),
+                    progress=progress, policy=policy)
+
+
+def _run_smoothed(args, X, policy, fixed, progress, say, t_start) -> int:
+    """The default answer: P of the world from the data (scenario_risk.smoothed)."""
+    from scenario_risk.empirical import disagreement
+    from scenario_risk.smoothed import DEFAULT_DRAWS, DEFAULT_MAX_SIMULATIONS, DEFAULT_REL_ERROR, smoothed_estimate
+
+    one_pass = len(X) * (1 + 2 * DEFAULT_DRAWS)
+    if args.max_simulations is not None and args.max_simulations < one_pass:
+        raise InputError(f"--max-simulations {args.max_simulations} is below one pass of the smoothed estimator: "
+                         f"{one_pass} runs for {len(X)} data points ({DEFAULT_DRAWS} neighbours at each of two "
+                         "bandwidths, and the point itself)")
+    assessor = _assessor(args, policy, fixed, progress)
+    say(f"simulating the {len(X)} {_events(args.scenario)} of the data and their kernel neighbourhoods ...")
+    t0 = time.perf_counter()
+    est = smoothed_estimate(assessor.simulate, X, valid=assessor.valid, seed=args.seed,
+                            rel_error=args.rel_error or DEFAULT_REL_ERROR,
+                            max_simulations=args.max_simulations or DEFAULT_MAX_SIMULATIONS,
+                            empirical=args.empirical)
+    t_est = time.perf_counter() - t0
+    summary = est.to_dict()
+    warn = []
+    if est.empirical is not None:
+        message = disagreement(est.ci, est.empirical, "the answer's")
+        warn = [message] if message else []
+    summary.update({
+        "density": "smoothed", "scenario": "cut-in" if fixed is not None else args.scenario,
+        "driver": "fsm" if fixed is not None else (None if policy is not None else (args.driver or "fsm")),
+        "data": "bundled" if args.data is None else str(args.data), "n_data": int(len(X)),
+        "n_mc": est.n_simulations, "n_is": 0, "n_simulations": est.n_simulations,
+        "estimate_seconds": round(t_est, 3), "lateral_speed": args.lateral_speed, "warnings": warn,
+        "per": f"scenario (one {args.scenario} event of the world behind the data)",
+    })
+    summary["policy"] = args.policy or summary["driver"]
+    if args.data is None and policy is None:
+        true = _true_probability(args.scenario, summary["driver"])
+        if true is not None:
+            summary["true_probability"], summary["true_std_error"] = true
+    if args.out is not None:
+        summary["files"] = {"summary": str(args.out / SUMMARY_FILE), "plot": str(args.out / PLOT_FILE)}
+        _write_smoothed(args.out, est, summary)
+    summary["seconds"] = round(time.perf_counter() - t_start, 3)
+    if args.json:
+        print(json.dumps(summary, allow_nan=False, default=_json_default))
+    else:
+        print(_smoothed_text(est, summary, args))
+    return 0
+
+
+def _smoothed_text(est, summary: dict, args) -> str:
+    per = (f"cut-in at the fixed lateral speed {args.lateral_speed:g} m/s" if args.lateral_speed is not None
+           else "cut-in" if args.scenario == "cut-in" else f"{args.scenario} event")
+    lo, hi = est.ci
+    h1, h2 = est.bandwidths
+    sim_hw = "" if not est.probability > 0 else f" (+-{100 * est.sim_rel_half_width:.1f} %)"
+    lines = [
+        f"data: {summary['data']} ({summary['n_data']} {_events(args.scenario)}); estimator: smoothed data, "
+        f"extrapolated to zero bandwidth; estimated in {summary['estimate_seconds']:.1f} s",
+        f"scenario: {args.scenario}; system under test: {summary['policy']}",
+        f"P(collision) per {per} = {est.probability:.4g}",
+        f"  95 % interval [{lo:.3g}, {hi:.3g}]: data and simulation together, for the world the data were drawn "
+        "from (std. error {:.2g})".format(est.std_error),
+        f"  how: every data point simulated at {est.draws} draws of its kernel neighbourhood at bandwidths {h1:g} "
+        f"and {h2:g} (scaled log units, the same draws at both), extrapolated linearly in h^2 to h = 0; "
+        f"{est.n_simulations} simulations in all",
+        f"  simulation's share: std. error {est.sim_std_error:.2g}{sim_hw}"
+        + ("" if est.target_met else f"; precision target +-{100 * est.rel_error:g} % not reached (cap on "
+                                     "simulations)"),
+        f"  before the extrapolation (the log-space KDE of each bandwidth): P = {est.plain[0]:.3g} at h = {h1:g}, "
+        f"{est.plain[1]:.3g} at h = {h2:g}",
+    ]
+    if est.empirical is not None:
+        lines.append(f"  {est.empirical.line(_events(args.scenario))}")
+    if "true_probability" in summary:
+        lines.append(f"  true P of the synthetic world behind the bundled data ({summary['policy']}): "
+                     f"{summary['true_probability']:.4g} (std. error {summary['true_std_error']:.2g})")
+    lines += [f"  warning: {w}" for w in summary["warnings"]]
+    if "files" in summary:
+        lines.append(f"  wrote {summary['files']['summary']}; plot of P against the bandwidth: "
+                     f"{summary['files']['plot']}")
+    return "\n".join(lines)
+
+
+def _write_smoothed(out: Path, est, summary: dict) -> None:
+    from scenario_risk.plots import plot_smoothing
+
+    with output_folder(out, (PLOT_FILE, SUMMARY_FILE)) as tmp:  # summary last
+        fig = plot_smoothing(est, title=f"P(collision) of {summary['policy']} in the {summary['scenario']} "
+                                        "scenario against the smoothing bandwidth",
+                             truth=summary.get("true_probability"))
+        fig.savefig(tmp / PLOT_FILE, dpi=110)
+        (tmp / SUMMARY_FILE).write_text(json.dumps(summary, indent=2, allow_nan=False, default=_json_default) + "\n",
+                                        encoding="utf-8")
 
 
 def _true_probability(scenario: str, driver: str) -> tuple[float, float] | None:

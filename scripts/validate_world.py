@@ -1,0 +1,130 @@
+"""Is the answer right about the world? Coverage of the world's true P by each estimator, over fresh data sets.
+
+For each (source, driver) row: data sets of n events drawn from the source (a scenario's synthetic world, or one of
+the cut-in's heavy-tailed exposures), each answered by
+
+- smoothed: `scenario-risk assess`'s default (scenario_risk.smoothed: the data points' kernel neighbourhoods
+  simulated at two bandwidths, extrapolated to zero; interval from the per-point values, data and simulation),
+- empirical: the data points simulated themselves, k / n with its Clopper-Pearson interval,
+- kde (the first --kde-sets data sets of a row): `assess --density kde`, P under the KDE with its combined
+  (simulation + 20 bootstrap refits) interval, at --kde-rel-error simulation precision,
+
+scored against the source's true P: coverage of the truth by the estimator's widest interval, median P / true P,
+relative RMSE, median log-width of the interval (natural log of high / low). Data set s of a row is drawn with
+seed [s, 1]; the settings of the smoothed estimator were chosen on seeds 0-9 and 1000-1039, so report on 2000 up.
+
+    python scripts/validate_world.py --sets 100 --seed-start 2000 --out docs/benchmarks/validate_world_2916.csv
+    python scripts/validate_world.py --rows cut-in:fsm,lead-braking:reg157 --n-data 300 --sets 100 ...
+    python scripts/validate_world.py --summarise FILE.csv [FILE.csv ...]
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import sys
+import time
+import warnings
+
+import numpy as np
+import pandas as pd
+
+DRIVERS = ("fsm", "rss", "cc_human", "reg157")
+WORLD_ROWS = tuple(f"{s}:{d}" for s in ("cut-in", "lead-braking", "cut-out") for d in DRIVERS)
+
+
+def _source(name: str):
+    """(scenario, exposure with sample(n, rng), true P of each driver) for a row's source."""
+    from scenario_risk.data import world
+
+    if name in ("cut-in", "lead-braking", "cut-out"):
+        w = world(name)
+        return name, w, lambda d: float(w.true_probability_of(d))
+    raise ValueError(f"unknown source {name!r}")
+
+
+def one_set(scenario, exposure, driver, truth, seed, n_data, kde) -> list[dict]:
+    from scenario_risk.assessor import Assessor
+    from scenario_risk.smoothed import smoothed_estimate
+
+    X = exposure.sample(n_data, np.random.default_rng([seed, 1]))
+    assessor = Assessor(scenario=scenario, driver=driver)
+    t0 = time.perf_counter()
+    sm = smoothed_estimate(assessor.simulate, X, valid=assessor.valid, seed=seed)
+    t_sm = time.perf_counter() - t0
+    base = {"scenario": scenario, "driver": driver, "n_data": n_data, "seed": seed, "truth": truth}
+    rows = [dict(base, estimator="smoothed", p=sm.probability, lo=sm.ci[0], hi=sm.ci[1], seconds=t_sm,
+                 simulations=sm.n_simulations),
+            dict(base, estimator="empirical", p=sm.empirical.probability, lo=sm.empirical.ci[0],
+                 hi=sm.empirical.ci[1], seconds=0.0, simulations=n_data)]
+    if kde is not None:
+        from scenario_risk.commands.assess import _refitter
+        from scenario_risk.density import KDE
+
+        t0 = time.perf_counter()
+        fitted = KDE().fit(X)
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            est = assessor.estimate(fitted, seed=seed, rel_error=kde, n_bootstrap=20, data=X,
+                                    refit=_refitter("kde", fitted, seed))
+        lo, hi = est.widest_ci
+        rows.append(dict(base, estimator="kde", p=est.probability, lo=lo, hi=hi,
+                         seconds=time.perf_counter() - t0, simulations=est.n_simulations))
+    return rows
+
+
+def summarise(df: pd.DataFrame) -> pd.DataFrame:
+    out = []
+    for (scenario, driver, n_data, estimator), g in df.groupby(["scenario", "driver", "n_data", "estimator"],
+                                                                sort=False):
+        r = g["p"] / g["truth"]
+        width = np.log(np.maximum(g["hi"], 1e-300) / np.maximum(g["lo"], 1e-300))
+        covered = (g["lo"] <= g["truth"]) & (g["truth"] <= g["hi"])
+        out.append({"scenario": scenario, "driver": driver, "n": n_data, "estimator": estimator, "sets": len(g),
+                    "seeds": f"{g['seed'].min()}-{g['seed'].max()}", "n x true P": g["truth"].iloc[0] * n_data,
+                    "coverage %": 100 * covered.mean(), "median P/true": r.median(),
+                    "rel. RMSE": math.sqrt(((r - 1) ** 2).mean()), "median log-width": width.median(),
+                    "median s": g["seconds"].median()})
+    return pd.DataFrame(out)
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--rows", default=",".join(WORLD_ROWS), help="source:driver,... (default: the 12 world rows)")
+    ap.add_argument("--n-data", type=int, default=2916)
+    ap.add_argument("--sets", type=int, default=100)
+    ap.add_argument("--seed-start", type=int, default=2000)
+    ap.add_argument("--kde-sets", type=int, default=0, help="data sets per row also answered by the plain KDE")
+    ap.add_argument("--kde-rel-error", type=float, default=0.1)
+    ap.add_argument("--out", default=None, help="CSV of every data set's answers")
+    ap.add_argument("--summarise", nargs="+", default=None, metavar="CSV", help="only print the table of CSVs")
+    args = ap.parse_args(argv)
+    print(f"python scripts/validate_world.py {' '.join(argv if argv is not None else sys.argv[1:])}", flush=True)
+    if args.summarise:
+        df = pd.concat([pd.read_csv(f) for f in args.summarise], ignore_index=True)
+        print(summarise(df).to_string(index=False, float_format=lambda v: f"{v:.3g}"))
+        return 0
+    rows = []
+    t0 = time.perf_counter()
+    for row in args.rows.split(","):
+        source, driver = row.split(":")
+        scenario, exposure, true_of = _source(source)
+        truth = true_of(driver)
+        for k in range(args.sets):
+            seed = args.seed_start + k
+            kde = args.kde_rel_error if k < args.kde_sets else None
+            rows += one_set(scenario, exposure, driver, truth, seed, args.n_data, kde)
+        df = pd.DataFrame(rows)
+        if args.out:
+            df.to_csv(args.out, index=False)
+        part = summarise(df[(df["scenario"] == scenario) & (df["driver"] == driver)])
+        print(part.to_string(index=False, header=len(rows) == len(df[(df["scenario"] == scenario) &
+                                                                       (df["driver"] == driver)]),
+                             float_format=lambda v: f"{v:.3g}"), f"({time.perf_counter() - t0:.0f} s)", flush=True)
+    print()
+    print(summarise(pd.DataFrame(rows)).to_string(index=False, float_format=lambda v: f"{v:.3g}"))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
