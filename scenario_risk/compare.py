@@ -164,6 +164,7 @@ class Comparison:
     rel_error: float
     concordance: dict = field(default_factory=dict)
     estimates: dict = field(default_factory=dict, repr=False)  # RiskEstimate of the drivers estimated on their own
+    how: str | None = None  # how the draws were made, where not compare()'s shared crude MC (compare_data)
 
     def row(self, driver: str) -> pd.Series:
         return self.table.set_index("driver").loc[driver]
@@ -210,13 +211,13 @@ class Comparison:
             if r.driver == self.reference:
                 continue
             lines.append(f"  {r.driver}: {_answer(r.verdict, r.ratio_low, r.ratio_high)}")
-        how = []
-        if self.n_shared:
+        how = [self.how] if self.how else []
+        if self.n_shared and not self.how:
             shared = [d for d, s in zip(self.table["driver"], self.table["shared_draws"]) if s]
             how.append(f"{', '.join(shared)} on the same {self.n_shared} parameter draws (crude Monte Carlo, common "
                        "random numbers: paired outcomes)")
         own = [d for d, s in zip(self.table["driver"], self.table["shared_draws"]) if not s]
-        if own:
+        if own and not self.how:
             how.append(f"{', '.join(own)} estimated on its own (draws of its own)")
         lines.append(f"  {'; '.join(how)}; {self.n_simulations} simulations in all")
         if not self.table["target_met"].all():

@@ -13,8 +13,8 @@ bundled worlds, a bias that no bootstrap interval holds. Here the smoothing is k
   c_i = (h2^2 r_i(h1) - h1^2 r_i(h2)) / (h2^2 - h1^2), and P_hat = mean_i c_i.
 - The c_i are independent over the data points (the data are independent draws of the world, the simulation noise
   is independent per point), so var(c) / n is the estimate's whole variance, data and simulation together, with
-  no bootstrap. The 95 % interval is Clopper-Pearson at the effective sample size n_eff = P(1 - P) / se^2 (at most
-  n) and k_eff = n_eff P (Korn & Graubard 1998), which for a rare event is as asymmetric as the binomial's.
+  no bootstrap. The 95 % interval is Clopper-Pearson at the effective sample size n_eff = P(1 - P) / se^2 and
+  k_eff = n_eff P (Korn & Graubard 1998), which for a rare event is as asymmetric as the binomial's.
 - The simulation's own share of that variance, sum_i var_j(c_ij) / m / n^2, is held to the precision target
   (rel_error): m doubles until its 95 % half-width is at most rel_error x P, or the cap on simulations is reached.
 
@@ -88,14 +88,15 @@ class SmoothedEstimate:
 
 
 def effective_binomial_interval(p: float, se: float, n: int, level: float = 0.95) -> tuple[float, float]:
-    """Clopper-Pearson at the effective sample size n_eff = p (1 - p) / se^2 (at most n), k_eff = n_eff p.
+    """Clopper-Pearson at the effective sample size n_eff = p (1 - p) / se^2, k_eff = n_eff p.
 
-    For a mean of n independent values in [0, 1] with standard error se (Korn & Graubard 1998); with se equal to
-    the binomial one it is the exact interval of k = n p hits in n."""
+    For a mean of n independent values with standard error se (Korn & Graubard 1998, without their cap n_eff <= n:
+    the smoothed estimate's variance is below the binomial one, which is its point); with se equal to the binomial
+    one it is the exact interval of k = n p hits in n. n is used only where se is 0 (p = 0: the zero-hits bound)."""
     a = 1.0 - level
     if not p > 0:
         return 0.0, sampling.zero_hits_upper(n, 1 - a / 2)
-    n_eff = float(n) if not se > 0 else min(float(n), max(1.0, p * (1 - p) / se**2)) if p < 1 else float(n)
+    n_eff = float(n) if not se > 0 or p >= 1 else max(1.0, p * (1 - p) / se**2)
     k = n_eff * min(p, 1.0)
     low = float(special.betaincinv(k, n_eff - k + 1, a / 2)) if k > 0 else 0.0
     high = float(special.betaincinv(k + 1, n_eff - k, 1 - a / 2)) if k < n_eff else 1.0

@@ -54,7 +54,7 @@ def one_set(scenario, exposure, driver, truth, seed, n_data, kde) -> list[dict]:
     t_sm = time.perf_counter() - t0
     base = {"scenario": scenario, "driver": driver, "n_data": n_data, "seed": seed, "truth": truth}
     rows = [dict(base, estimator="smoothed", p=sm.probability, lo=sm.ci[0], hi=sm.ci[1], seconds=t_sm,
-                 simulations=sm.n_simulations),
+                 simulations=sm.n_simulations, se=sm.std_error, sim_se=sm.sim_std_error),
             dict(base, estimator="empirical", p=sm.empirical.probability, lo=sm.empirical.ci[0],
                  hi=sm.empirical.ci[1], seconds=0.0, simulations=n_data)]
     if kde is not None:

@@ -24,7 +24,8 @@ def run_cli(argv, capsys):
 
 def test_table_json_and_figure_agree(tmp_path, capsys):
     out_dir = tmp_path / "cmp"
-    rc, out, err = run_cli(["--drivers", "fsm,reg157,cc_human", *FAST, "--json", "--out", str(out_dir)], capsys)
+    rc, out, err = run_cli(["--drivers", "fsm,reg157,cc_human", "--density", "kde", *FAST, "--json", "--out",
+                            str(out_dir)], capsys)
     assert rc == 0, err
     s = json.loads(out)
     assert s["scenario"] == "cut-in" and s["reference"] == "cc_human" and s["density"] == "kde"
@@ -114,3 +115,51 @@ def test_bad_policy_exit_2(argv, needle, tmp_path, capsys):
     rc, out, err = run_cli(["--drivers", "fsm,cc_human", *argv, *FAST, "--out", str(tmp_path / "o")], capsys)
     assert rc == 2 and needle in err and len(err.strip().splitlines()) == 1
     assert not (tmp_path / "o").exists()
+
+
+# --- the default: smoothed estimates of the world, with the empirical paired counts beside them ---------------
+
+
+def test_default_is_smoothed_with_the_empirical_paired_counts(capsys):
+    import envs
+    from scenario_risk.data import bundled
+    from scenario_risk.smoothed import smoothed_estimate
+
+    X = bundled()[["ego_speed", "cutin_speed", "lateral_speed", "distance"]].to_numpy()
+    rc, out, err = run_cli(["--drivers", "fsm,reg157,cc_human", *FAST, "--json"], capsys)
+    assert rc == 0, err
+    s = json.loads(out)
+    assert s["density"] == "smoothed" and s["n_data"] == 2916
+    hits = {d: envs.rollout(X, controller=d)["collision"] for d in ("fsm", "reg157", "cc_human")}  # oracle
+    rows = {r["driver"]: r for r in s["rows"]}
+    from scenario_risk.assessor import Assessor
+
+    a = Assessor(driver="fsm")
+    alone = smoothed_estimate(a.simulate, X, valid=a.valid, seed=0, rel_error=0.2, empirical=False)
+    assert rows["fsm"]["probability"] == alone.probability  # the same estimate as assess's, exactly
+    for d in ("fsm", "reg157"):
+        e = s["empirical"][d]
+        assert e["collisions"] == int(hits[d].sum()) and e["n"] == 2916
+        assert e["both"] == int((hits[d] & hits["cc_human"]).sum())
+        assert e["only_reference"] == int((~hits[d] & hits["cc_human"]).sum())
+        assert e["ratio"] == pytest.approx(hits[d].sum() / hits["cc_human"].sum(), rel=1e-12)
+        assert rows[d]["empirical_collisions"] == e["collisions"]
+        assert rows[d]["ratio_low"] < rows[d]["ratio"] < rows[d]["ratio_high"]
+    rc, out, err = run_cli(["--drivers", "fsm,cc_human", *FAST], capsys)
+    assert "empirical (each of the 2916 cut-in events in the data simulated as it is" in out
+    assert f"fsm: {int(hits['fsm'].sum())} of 2916 collide" in out and "estimator: smoothed data" in out
+    rc, out, err = run_cli(["--drivers", "fsm,cc_human", *FAST, "--json", "--no-empirical"], capsys)
+    assert json.loads(out)["empirical"] is None
+
+
+def test_per_point_ratio_interval_on_binary_values_is_the_paired_interval():
+    from scenario_risk.compare import paired_ratio_interval
+    from scenario_risk.compare_data import per_point_ratio_interval
+
+    rng = np.random.default_rng(4)
+    x = rng.random(20000) < 0.05
+    y = (x & (rng.random(20000) < 0.7)) | (rng.random(20000) < 0.03)
+    r = per_point_ratio_interval(x.astype(float), y.astype(float))
+    ref = paired_ratio_interval(int((x & y).sum()), int((x & ~y).sum()), int((~x & y).sum()), 20000)
+    assert r.ratio == pytest.approx(ref.ratio, rel=1e-12)
+    assert r.std_error_log == pytest.approx(ref.std_error_log, rel=2e-3)  # n - 1 against n in the moments
