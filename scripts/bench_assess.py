@@ -1,11 +1,11 @@
 """Benchmark: wall time of `scenario-risk assess` end to end (a fresh process: start-up, data, fit, simulation to the
 default +-5 % target, the default bootstrap refits, the output files).
 
-    python scripts/bench_assess.py                 # kde and nf, default budget, 3 repetitions each
-    python scripts/bench_assess.py --density kde --repeat 5
+    python scripts/bench_assess.py                 # the default (smoothed), kde and nf, 3 repetitions each
+    python scripts/bench_assess.py --density smoothed kde --repeat 5
 
-Targets (a 2-core machine): kde < 10 s with a simulation interval of at most +-5 % and the data uncertainty
-included; nf < 60 s; start-up included. The machine's load matters: run it
+Targets (a 2-core machine): the default (smoothed) and kde < 10 s with a simulation interval of at most +-5 % and
+the data uncertainty included; nf < 60 s; start-up included. The machine's load matters: run it
 on an otherwise idle machine for figures to report.
 """
 
@@ -35,7 +35,7 @@ def time_assess(density: str, extra: list[str], out: bool = False) -> tuple[floa
 
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--density", nargs="+", default=["kde", "nf"], choices=["kde", "nf"])
+    ap.add_argument("--density", nargs="+", default=["smoothed", "kde", "nf"], choices=["smoothed", "kde", "nf"])
     ap.add_argument("--repeat", type=int, default=3)
     ap.add_argument("--out", action="store_true", help="also write the output files (--out DIR: runs, plot)")
     ap.add_argument("--method", default="auto", choices=["auto", "adaptive", "paper"])
@@ -44,8 +44,17 @@ def main(argv: list[str] | None = None) -> int:
     for density in args.density:
         walls, last = [], {}
         for _ in range(args.repeat):
-            wall, last = time_assess(density, ["--method", args.method], args.out)
+            wall, last = time_assess(density, [] if density == "smoothed" else ["--method", args.method], args.out)
             walls.append(wall)
+        if density == "smoothed":
+            emp = last["empirical"]
+            print(f"smoothed{' --out' if args.out else ''}: wall {statistics.median(walls):.1f} s median of "
+                  f"{args.repeat} (min {min(walls):.1f}, max {max(walls):.1f}); estimate "
+                  f"{last['estimate_seconds']:.1f} s, {last['n_simulations']} simulations; P = "
+                  f"{last['probability']:.3e}, 95 % interval (data and simulation) [{last['ci_low']:.3e}, "
+                  f"{last['ci_high']:.3e}], simulation's share 95 % half-width {100 * last['sim_rel_half_width']:.1f} "
+                  f"%; empirical {emp['collisions']} of {emp['n']}")
+            continue
         print(f"{density}{' --out' if args.out else ''}: wall {statistics.median(walls):.1f} s median of {args.repeat} "
               f"(min {min(walls):.1f}, max {max(walls):.1f}); fit {last['fit_seconds']:.1f} s, "
               f"estimate {last['estimate_seconds']:.1f} s; P = {last['probability']:.3e} +- {last['std_error']:.1e}, "

@@ -31,6 +31,7 @@ import pandas as pd
 
 DRIVERS = ("fsm", "rss", "cc_human", "reg157")
 WORLD_ROWS = tuple(f"{s}:{d}" for s in ("cut-in", "lead-braking", "cut-out") for d in DRIVERS)
+HEAVY_ROWS = tuple(f"{s}:{d}" for s in ("t-mixture", "log-t2") for d in DRIVERS)
 
 
 def _source(name: str):
@@ -40,19 +41,26 @@ def _source(name: str):
     if name in ("cut-in", "lead-braking", "cut-out"):
         w = world(name)
         return name, w, lambda d: float(w.true_probability_of(d))
+    from scenario_risk.data.heavy_tailed import PRESETS, LogStudentMixture
+
+    if name in PRESETS:
+        w = LogStudentMixture.preset(name)
+        return "cut-in", w, w.true_probability_of
     raise ValueError(f"unknown source {name!r}")
 
 
-def one_set(scenario, exposure, driver, truth, seed, n_data, kde) -> list[dict]:
+def one_set(source, scenario, exposure, driver, truth, seed, n_data, kde) -> list[dict]:
+    from scenario_risk import sampling
     from scenario_risk.assessor import Assessor
     from scenario_risk.smoothed import smoothed_estimate
 
-    X = exposure.sample(n_data, np.random.default_rng([seed, 1]))
     assessor = Assessor(scenario=scenario, driver=driver)
+    # the source truncated to the valid set (the worlds lie inside it: the same draws as exposure.sample)
+    X, _ = sampling.sample_valid(exposure, n_data, np.random.default_rng([seed, 1]), assessor.valid)
     t0 = time.perf_counter()
     sm = smoothed_estimate(assessor.simulate, X, valid=assessor.valid, seed=seed)
     t_sm = time.perf_counter() - t0
-    base = {"scenario": scenario, "driver": driver, "n_data": n_data, "seed": seed, "truth": truth}
+    base = {"scenario": source, "driver": driver, "n_data": n_data, "seed": seed, "truth": truth}
     rows = [dict(base, estimator="smoothed", p=sm.probability, lo=sm.ci[0], hi=sm.ci[1], seconds=t_sm,
                  simulations=sm.n_simulations, se=sm.std_error, sim_se=sm.sim_std_error),
             dict(base, estimator="empirical", p=sm.empirical.probability, lo=sm.empirical.ci[0],
@@ -90,7 +98,9 @@ def summarise(df: pd.DataFrame) -> pd.DataFrame:
 
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--rows", default=",".join(WORLD_ROWS), help="source:driver,... (default: the 12 world rows)")
+    ap.add_argument("--rows", default=",".join(WORLD_ROWS),
+                    help="source:driver,...; a source is a scenario (its world) or a heavy-tailed cut-in exposure "
+                         "(t-mixture, log-t2); 'heavy' names the 8 heavy-tailed rows (default: the 12 world rows)")
     ap.add_argument("--n-data", type=int, default=2916)
     ap.add_argument("--sets", type=int, default=100)
     ap.add_argument("--seed-start", type=int, default=2000)
@@ -106,20 +116,20 @@ def main(argv: list[str] | None = None) -> int:
         return 0
     rows = []
     t0 = time.perf_counter()
-    for row in args.rows.split(","):
+    for row in (HEAVY_ROWS if args.rows == "heavy" else args.rows.split(",")):
         source, driver = row.split(":")
         scenario, exposure, true_of = _source(source)
         truth = true_of(driver)
         for k in range(args.sets):
             seed = args.seed_start + k
             kde = args.kde_rel_error if k < args.kde_sets else None
-            rows += one_set(scenario, exposure, driver, truth, seed, args.n_data, kde)
+            rows += one_set(source, scenario, exposure, driver, truth, seed, args.n_data, kde)
         df = pd.DataFrame(rows)
         if args.out:
             df.to_csv(args.out, index=False)
-        part = summarise(df[(df["scenario"] == scenario) & (df["driver"] == driver)])
-        print(part.to_string(index=False, header=len(rows) == len(df[(df["scenario"] == scenario) &
-                                                                       (df["driver"] == driver)]),
+        mine = (df["scenario"] == source) & (df["driver"] == driver)
+        part = summarise(df[mine])
+        print(part.to_string(index=False, header=len(rows) == int(mine.sum()),
                              float_format=lambda v: f"{v:.3g}"), f"({time.perf_counter() - t0:.0f} s)", flush=True)
     print()
     print(summarise(pd.DataFrame(rows)).to_string(index=False, float_format=lambda v: f"{v:.3g}"))

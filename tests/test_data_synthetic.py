@@ -190,3 +190,22 @@ def test_true_risk_recomputed_with_other_draws():
     se = math.hypot(r.std_error, WORLD.true_std_error)
     assert abs(r.probability - WORLD.true_probability) < 4 * se
     assert abs(r.entropy - WORLD.entropy) < 4 * math.hypot(r.entropy_std_error, WORLD.entropy_std_error)
+
+
+def test_heavy_tailed_true_probabilities_are_found_again_from_fresh_draws():
+    # the stored record (1e7 draws, seed 1) against 5e5 fresh draws (seed 99) of each preset, every driver
+    import envs
+    from scenario_risk import sampling
+    from scenario_risk.data.heavy_tailed import PRESETS, LogStudentMixture
+    from envs.scenarios import get_scenario
+
+    valid = get_scenario("cut-in").is_valid
+    for k, name in enumerate(PRESETS):
+        world = LogStudentMixture.preset(name)
+        X, _ = sampling.sample_valid(world, 500_000, np.random.default_rng([99, k]), valid)
+        for d in ("fsm", "rss", "cc_human", "reg157"):
+            p = float(envs.rollout(X, controller=d)["collision"].mean())
+            se = np.hypot(np.sqrt(p * (1 - p) / len(X)), world.true_std_error_of(d))
+            assert abs(p - world.true_probability_of(d)) < 4 * se, (name, d)
+    with pytest.raises(ValueError, match="no true P stored"):
+        LogStudentMixture.preset("log-t2").true_risk("idm")

@@ -147,3 +147,18 @@ def test_empirical_interval_disagreement_and_paired_ratio():
     assert (r["both"], r["only_driver"], r["only_reference"]) == (100, 50, 100) and r["ratio"] == 150 / 200
     assert r["ci_low"] < 0.75 < r["ci_high"]
     assert paired_ratio(x, np.zeros_like(x))["ratio"] is None
+
+
+def test_one_wild_event_moves_the_answer_by_less_than_its_interval():
+    # a speed drop of 600 m/s (real data has such events: a tracking error) added to the bundled lead-braking data
+    from scenario_risk.assessor import Assessor
+    from scenario_risk.data import bundled
+
+    X = bundled(scenario="lead-braking")[["ego_speed", "gap", "deceleration", "speed_drop"]].to_numpy()
+    a = Assessor(scenario="lead-braking", driver="fsm")
+    clean = smoothed_estimate(a.simulate, X, valid=a.valid, seed=0)
+    wild = np.vstack([X, [[25.0, 30.0, 2.0, 600.0]]])
+    dirty = smoothed_estimate(a.simulate, wild, valid=a.valid, seed=0)
+    half = (clean.ci[1] - clean.ci[0]) / 2
+    assert abs(dirty.probability - clean.probability) < 0.25 * half
+    assert dirty.ci[0] < clean.probability < dirty.ci[1]

@@ -3,21 +3,26 @@
 The logarithms of the four cut-in parameters follow a mixture of multivariate Student-t laws, so every draw is
 positive (inside the valid set) and the parameters' tails are heavier than any power in the original units. Both
 presets take their location and shape from the bundled data's logarithms (mean, covariance), so they look like
-cut-ins; their true collision probability is not stored: estimate it with a large crude Monte Carlo
-(scripts/validate_cutin.py does).
+cut-ins. The true collision probability of each built-in driver under each preset (truncated to the cut-in's valid
+set, as the Assessor truncates every density; a far-tail draw can overflow to inf) is stored in
+bundled/heavy_tailed.json, from a crude Monte Carlo of exact draws (scripts/true_risk_heavy_tailed.py).
 
     world = LogStudentMixture.preset("t-mixture")   # 80 % t3 like the data, 20 % t2 shifted towards danger
     world.log_prob(X), world.sample(n, rng)
+    world.true_probability_of("rss"), world.true_std_error_of("rss")
 """
 
 from __future__ import annotations
 
+import json
 import math
+from pathlib import Path
 
 import numpy as np
 from scipy import special
 
 PRESETS = ("t-mixture", "log-t2")
+TRUTH_FILE = Path(__file__).parent / "bundled" / "heavy_tailed.json"
 
 
 class LogStudentMixture:
@@ -37,6 +42,7 @@ class LogStudentMixture:
         self.weights = w
         self.chol = np.linalg.cholesky(self.covs)  # raises for a covariance that is not positive definite
         self.d = d
+        self.name: str | None = None  # the preset's name, where made by preset()
 
     @classmethod
     def preset(cls, name: str) -> "LogStudentMixture":
@@ -50,8 +56,27 @@ class LogStudentMixture:
             # the bulk like the data (t3 with the data's covariance, which a t3 has 3 times of its shape);
             # a fifth heavier (t2) and shifted towards faster lateral moves and shorter gaps
             danger = mu + np.array([0.0, 0.0, 0.3, -0.3])
-            return cls([mu, danger], [cov / 3.0, cov / 3.0], [3.0, 2.0], [0.8, 0.2])
-        return cls([mu], [cov / 2.0], [2.0], [1.0])
+            world = cls([mu, danger], [cov / 3.0, cov / 3.0], [3.0, 2.0], [0.8, 0.2])
+        else:
+            world = cls([mu], [cov / 2.0], [2.0], [1.0])
+        world.name = name
+        return world
+
+    def true_risk(self, driver: str) -> dict:
+        """The stored record of the driver's true P under this preset (bundled/heavy_tailed.json)."""
+        if self.name is None:
+            raise ValueError("a true P is stored for the presets only (LogStudentMixture.preset(name))")
+        record = json.loads(TRUTH_FILE.read_text(encoding="utf-8"))["true_risk"].get(self.name, {})
+        if driver not in record:
+            raise ValueError(f"no true P stored for driver {driver!r} under {self.name} "
+                             f"(stored: {', '.join(record) or 'none'})")
+        return record[driver]
+
+    def true_probability_of(self, driver: str) -> float:
+        return float(self.true_risk(driver)["probability"])
+
+    def true_std_error_of(self, driver: str) -> float:
+        return float(self.true_risk(driver)["std_error"])
 
     def _component_log_pdf(self, L: np.ndarray, j: int) -> np.ndarray:
         nu, d = self.dfs[j], self.d
