@@ -165,6 +165,7 @@ def smoothed_estimate(
     max_simulations: int = DEFAULT_MAX_SIMULATIONS,
     seed: int | np.random.Generator | None = 0,
     empirical: bool = True,
+    value: Callable[[pd.DataFrame], np.ndarray] | None = None,
 ) -> SmoothedEstimate:
     """P of the world behind the data X (n, d) (the module docstring).
 
@@ -173,7 +174,9 @@ def smoothed_estimate(
     data point and bandwidth to start with. rel_error: the simulation share's 95 % half-width aimed for, as a
     fraction of P (None: one pass of `draws`). max_simulations: cap on all runs. empirical: also simulate the data
     points themselves (n runs; False: `empirical` is None). Data points outside the valid set are left out (the
-    empirical estimate counts them as `excluded`)."""
+    empirical estimate counts them as `excluded`). value: each run's value in [0, 1] from its outcomes (default the
+    collision flag; e.g. collision x P(injury | impact speed) for P(injury collision)); the empirical estimate stays
+    the collisions'."""
     X = np.asarray(X, dtype=float)
     if X.ndim != 2 or len(X) < 2 or not np.all(np.isfinite(X)):
         raise ValueError(f"data must be a finite (n, d) array with n >= 2, got shape {X.shape}")
@@ -206,7 +209,9 @@ def smoothed_estimate(
         hits = []
         for h in bandwidths:
             Y = _neighbours(X, U, scale, log_cols, Z, h, valid, rng)
-            hits.append(simulate(Y)["collision"].to_numpy().reshape(n, m_next).astype(float))
+            out = simulate(Y)
+            v = out["collision"].to_numpy() if value is None else np.asarray(value(out), dtype=float)
+            hits.append(np.asarray(v, dtype=float).reshape(n, m_next))
         c = a * hits[0] + b * hits[1]
         sums += np.stack([hits[0].sum(1), hits[1].sum(1)], axis=1)
         comb += c.sum(1)

@@ -289,3 +289,27 @@ def test_a_scenario_without_a_stated_rate_is_counted_in_the_users_highd_recordin
     assert s["scenarios"] == ["lead-braking"] and s["exposure"]["lead-braking/km"]["exposure"] == pytest.approx(km)
     t = s["totals"]["fsm/collision/km"]
     assert t["expected"] == 0.0 and t["ci_high"] == pytest.approx(ExposureRate(0, km, "km").upper_bound(0.975))
+
+
+def test_smoothed_total_is_the_rate_times_the_smoothed_p_and_the_empirical_count(result):
+    import envs
+    from scenario_risk.assessor import Assessor
+    from scenario_risk.data import bundled, parameters
+    from scenario_risk.rate.rates import stated_rate
+    from scenario_risk.smoothed import smoothed_estimate
+
+    summary, _ = result
+    X = parameters(bundled())
+    a = Assessor()
+    est = smoothed_estimate(a.simulate, X, valid=a.valid, seed=0)  # what `assess` prints by default
+    row = summary["per_event_smoothed"][0]
+    assert row["collision"]["probability"] == est.probability  # the same estimate, exactly
+    assert 0 < row["injury"]["probability"] < row["collision"]["probability"]
+    assert row["empirical"]["collisions"] == int(envs.rollout(X)["collision"].sum())
+    for unit in ("hour", "km"):
+        t = summary["totals_smoothed"][f"fsm/collision/{unit}"]
+        assert t["expected"] == stated_rate("cut-in", unit).rate * est.probability
+        assert t["ci_low"] < t["expected"] < t["ci_high"]
+    rc, stdout, _ = run(["rate", "--driver", "fsm", "--bootstrap", "3", "--no-bias-aware", "--no-smoothed-total",
+                         "--json", "--quiet"])
+    assert rc == 0 and "totals_smoothed" not in json.loads(stdout)

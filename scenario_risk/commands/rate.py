@@ -54,6 +54,11 @@ def register(subparsers) -> None:
                         "interval alone, which misses the KDE's smoothing bias (see the README)")
     p.add_argument("--smoothed", type=whole_number(2), default=6, metavar="B",
                    help="smoothed-bootstrap refits for the bias-aware total (default 6)")
+    p.add_argument("--smoothed-total", action=argparse.BooleanOptionalAction, default=True,
+                   help="by default, also the totals from the smoothed estimate of P (the data points' kernel "
+                        "neighbourhoods simulated and extrapolated to zero bandwidth, as `assess` does by default) "
+                        "and each driver's empirical count (k of n data points collide); --no-smoothed-total skips "
+                        "both")
     p.add_argument("--seed", type=whole_number(0), default=0, help="seed of every draw (default 0)")
     p.add_argument("--out", type=Path, default=None,
                    help=f"folder for {SUMMARY_FILE}, {RATES_PLOT} (rates by scenario and driver) and {SPEEDS_PLOT}")
@@ -105,7 +110,7 @@ def run(args: argparse.Namespace) -> int:
     say = (lambda msg: print(msg, file=sys.stderr)) if not args.quiet else (lambda msg: None)
 
     from scenario_risk.density import KDE
-    from scenario_risk.rate.assessment import bootstrap_refits, estimate_driver, totals
+    from scenario_risk.rate.assessment import bootstrap_refits, estimate_driver, smoothed_driver, totals
     from scenario_risk.rate.rates import human_rate, stated_rate
     from scenario_risk.rate.severity import InjuryCurve, Masses
 
@@ -120,7 +125,7 @@ def run(args: argparse.Namespace) -> int:
             return _zero_events(args, drivers, scenarios[0], rates)
     else:
         rates = {(s, u): stated_rate(s, u) for s in scenarios for u in UNITS}
-    results, data_info = [], {}
+    results, data_info, world_results = [], {}, []
     for s in scenarios:
         X = load_parameters(args.data, "rate", s)
         say(f"{s}: fitting a KDE on {len(X)} events and {args.bootstrap} bootstrap refits ...")
@@ -144,12 +149,19 @@ def run(args: argparse.Namespace) -> int:
             say(f"{s}: simulating {d} ...")
             results.append(estimate_driver(density, refits, s, d, args.seed, curve, masses,
                                            smoothed=smoothed, twice=twice, thrice=thrice))
+            if args.smoothed_total:
+                say(f"{s}: simulating {d} on the data points and their neighbourhoods (the smoothed total) ...")
+                world_results.append(smoothed_driver(X, s, d, args.seed, curve, masses))
     tot = totals(results, rates)
+    tot_world = totals(world_results, rates) if world_results else None
     tot_bias = totals(results, rates, bias_aware=True) if args.bias_aware else None
     human = human_rate("km")
     summary = _summary(results, tot, rates, human, data_info, curve, masses, args)
     if tot_bias is not None:
         summary["totals_bias_aware"] = {f"{d}/{k}/{u}": t.to_dict() for (d, k, u), t in tot_bias.items()}
+    if tot_world is not None:
+        summary["totals_smoothed"] = {f"{d}/{k}/{u}": t.to_dict() for (d, k, u), t in tot_world.items()}
+        summary["per_event_smoothed"] = [r.to_dict() for r in world_results]
     if args.out is not None:
         summary["files"] = {k: str(args.out / f) for k, f in
                             (("summary", SUMMARY_FILE), ("rates_plot", RATES_PLOT), ("speeds_plot", SPEEDS_PLOT))}
@@ -265,6 +277,11 @@ def _text(s: dict) -> str:
         lines.append(f"{d:<9} {'sum':<13} {'':>13} {'':>11}   {_fmt(t[f'{d}/collision/km'], 'km'):<30} "
                      f"{_fmt(t[f'{d}/injury/km'], 'km'):<30} {_fmt(t[f'{d}/collision/hour'], 'hour'):<30} "
                      f"{t[f'{d}/collision/km']['dominant']}")
+    for d in s["drivers"] if "totals_smoothed" in s else []:
+        t = s["totals_smoothed"]
+        lines.append(f"{d:<9} {'smoothed':<13} {'':>13} {'':>11}   {_fmt(t[f'{d}/collision/km'], 'km'):<30} "
+                     f"{_fmt(t[f'{d}/injury/km'], 'km'):<30} {_fmt(t[f'{d}/collision/hour'], 'hour'):<30} "
+                     f"{t[f'{d}/collision/km']['dominant']}")
     for d in s["drivers"] if "totals_bias_aware" in s else []:
         t = s["totals_bias_aware"]
         lines.append(f"{d:<9} {'bias-aware':<13} {'':>13} {'':>11}   {_fmt(t[f'{d}/collision/km'], 'km'):<30} "
@@ -284,6 +301,17 @@ def _text(s: dict) -> str:
     if dfs:
         lines.append(f"intervals: log-normal, Student's t at the Welch-Satterthwaite degrees of freedom of the "
                      f"variance (the density part from its refits): {min(dfs):.1f} to {max(dfs):.1f}")
+    for r in s.get("per_event_smoothed", []):
+        e = r["empirical"]
+        c = r["collision"]
+        lines.append(f"  {r['driver']} in the {r['scenario']}: smoothed P(collision) {c['probability']:.3g} "
+                     f"[{c['ci_low']:.3g}, {c['ci_high']:.3g}] (the world behind the data); empirical "
+                     + ("skipped" if e is None else f"{e['collisions']} of {e['n']} data points collide "
+                        f"[{e['ci_low']:.3g}, {e['ci_high']:.3g}]"))
+    if "totals_smoothed" in s:
+        lines.append("smoothed: the totals from the smoothed estimates of P (scenario_risk.smoothed: data and "
+                     "simulation in one per-point variance, no smoothing bias to first order); --no-smoothed-total "
+                     "skips them")
     lines.append("the interval holds the exposure count, the simulation and the density refits; not the choice of "
                  "density estimator" + ("" if "totals_bias_aware" in s else " nor its smoothing bias (no bias-aware "
                                         "total: --no-bias-aware skipped it)")

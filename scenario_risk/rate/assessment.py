@@ -102,6 +102,51 @@ def estimate_driver(density, refits: Sequence, scenario: str, driver: str, seed:
                           under(twice) if twice else None, float(est.ci[1]), under(thrice) if thrice else None)
 
 
+@dataclass(frozen=True)
+class SmoothedDriver:
+    """One driver in one scenario from the data alone: the smoothed estimates of P(collision) and P(injury
+    collision) per event (scenario_risk.smoothed, the same neighbour draws for both) and the empirical count."""
+
+    scenario: str
+    driver: str
+    estimates: dict  # kind -> SmoothedEstimate
+
+    def term(self, kind: str, rate: ExposureRate) -> Term:
+        """P with its whole error split as the total wants it: the simulation's share, and the rest (the data's),
+        estimated from the n data points (n - 1 degrees of freedom)."""
+        e = self.estimates[kind]
+        density_se = math.sqrt(max(e.std_error**2 - e.sim_std_error**2, 0.0))
+        return Term(self.scenario, rate, e.probability, e.sim_std_error, density_se, e.n_data,
+                    p_upper=None if e.probability > 0 else e.ci[1])
+
+    def to_dict(self) -> dict:
+        out = {"scenario": self.scenario, "driver": self.driver, "estimator": "smoothed data"}
+        for k, e in self.estimates.items():
+            out[k] = {"probability": e.probability, "std_error": e.std_error, "ci_low": e.ci[0], "ci_high": e.ci[1],
+                      "sim_std_error": e.sim_std_error, "n_simulations": e.n_simulations}
+        emp = self.estimates["collision"].empirical
+        out["empirical"] = None if emp is None else emp.to_dict()
+        return out
+
+
+def smoothed_driver(X: np.ndarray, scenario: str, driver: str, seed: int, curve: InjuryCurve, masses: Masses,
+                    empirical: bool = True) -> SmoothedDriver:
+    """The smoothed P(collision) and P(injury collision) of `driver` on the data X, from the same seed (the same
+    neighbour draws)."""
+    from scenario_risk.assessor import Assessor
+    from scenario_risk.smoothed import smoothed_estimate
+
+    a = Assessor(scenario=scenario, driver=driver)
+
+    def injury(out):
+        return out["collision"].to_numpy() * injury_probability(out["impact_speed"].to_numpy(), curve, masses)
+
+    return SmoothedDriver(scenario, driver, {
+        "collision": smoothed_estimate(a.simulate, X, valid=a.valid, seed=seed, empirical=empirical),
+        "injury": smoothed_estimate(a.simulate, X, valid=a.valid, seed=seed, empirical=False, value=injury),
+    })
+
+
 def bootstrap_refits(X: np.ndarray, density, n_bootstrap: int, seed: int) -> list:
     """B KDEs on bootstrap resamples of the data, the full-data bandwidth kept (as `assess` refits)."""
     from scenario_risk.density import KDE
@@ -111,10 +156,11 @@ def bootstrap_refits(X: np.ndarray, density, n_bootstrap: int, seed: int) -> lis
     return [KDE(bandwidth=density.loo_bandwidth_).fit(X[rng.integers(0, m, m)]) for _ in range(n_bootstrap)]
 
 
-def totals(results: Sequence[DriverScenario], rates: dict[tuple[str, str], ExposureRate],
+def totals(results: Sequence, rates: dict[tuple[str, str], ExposureRate],
            bias_aware: bool = False) -> dict:
     """{(driver, kind, unit): Total} summed over the scenarios of each driver; rates[(scenario, unit)].
-    bias_aware: the terms corrected for the KDE's smoothing bias (DriverScenario.bias_term)."""
+    bias_aware: the terms corrected for the KDE's smoothing bias (DriverScenario.bias_term). results: DriverScenario
+    (the KDE's answers) or SmoothedDriver (the smoothed estimates) of each driver and scenario."""
     out: dict[tuple[str, str, str], Total] = {}
     drivers = list(dict.fromkeys(r.driver for r in results))
     units = sorted({u for (_, u) in rates})
