@@ -140,8 +140,9 @@ def test_presets():
 
 def test_reference_table(reference):
     t = reference.table
-    assert reference.complete and len(t) == TINY.n_units * 2
+    assert reference.complete and len(t) == TINY.n_units * 4  # kde, nf, and the contenders smoothed, empirical
     assert not t.duplicated(["fraction_index", "repetition", "estimator"]).any()
+    t = t[t["estimator"].isin(["kde", "nf"])].reset_index(drop=True)
     assert t["n_fit"].tolist() == [45] * 6 + [90] * 6
     assert np.all(t["n_fit"] + t["n_test"] == 150)
     for col in ("loglik_test", "loglik_front", "true_loglik_test", "probability", "std_error"):
@@ -192,7 +193,9 @@ def test_a_task_reports_its_stages_for_the_progress_display(data):
     rows = run_task(Task(0, (0, 1)), Context(X=X[:150], preset=TINY), report=lines.append)
     assert len(rows) == 2
     assert lines[0] == "f00 r0-1: fitting 2 x 1 flow members"  # the long silent stage, named
-    assert lines[1:] == ["f00 r0-1: risk of repetition 0", "f00 r0-1: risk of repetition 1"]
+    assert lines[1:] == ["f00 r0-1: risk of repetition 0", "f00 r0-1: the smoothed and empirical answers of "
+                         "repetition 0", "f00 r0-1: risk of repetition 1",
+                         "f00 r0-1: the smoothed and empirical answers of repetition 1"]
 
 
 def test_other_study_in_same_folder_is_refused(data, reference, tmp_path):
@@ -268,7 +271,7 @@ def test_fraction_one_is_a_risk_only_unit(data, tmp_path):
     run = run_study(preset, X, tmp_path, world=world, true_probability=world.true_probability,
                     true_std_error=world.true_std_error, progress=False, workers=1)
     t = run.table
-    full = t[t.fraction == 1.0]
+    full = t[(t.fraction == 1.0) & t.estimator.isin(["kde", "nf"])]
     assert (full.n_fit == 150).all() and (full.n_test == 0).all() and (full.n_front == 0).all()
     assert full[["loglik_test", "loglik_front", "true_loglik_test"]].isna().all().all()
     assert np.isfinite(full[["probability", "accurate_probability"]]).all().all()
@@ -278,8 +281,32 @@ def test_fraction_one_is_a_risk_only_unit(data, tmp_path):
     assert np.isfinite(s[(s.fraction == 1.0) & (s.metric == "accurate_probability")]["kde_median"]).all()
 
 
+def test_contenders_answer_from_the_fit_part_against_the_truth(reference, data):
+    """smoothed and empirical rows: one each per unit, the empirical count that of the fit part's own runs."""
+    import envs
+    from scenario_risk.study.report import world_table
+    from scenario_risk.study.units import split, unit_seeds
+    from scenario_risk.study.units import Unit
+
+    X, world = data
+    X = X[: TINY.max_rows]  # the study's rows
+    t = reference.table
+    for c in ("smoothed", "empirical"):
+        g = t[t.estimator == c]
+        assert len(g) == TINY.n_units and np.isnan(g["loglik_test"]).all()
+        assert ((g["ci_low"] <= g["probability"]) & (g["probability"] <= g["ci_high"])).all()
+    row = t[(t.estimator == "empirical")].iloc[0]
+    unit = Unit(int(row.fraction_index), int(row.repetition))
+    fit, _ = split(len(X), TINY.fractions[unit.fraction_index], unit_seeds(TINY.seed, unit)["split_seed"], 4)
+    assert row.collisions_mc == int(envs.rollout(X[fit])["collision"].sum())  # oracle: the fit part, run as it is
+    assert row.probability == row.collisions_mc / fit.size
+    table = world_table(t)
+    assert table is not None and "smoothed data" in table and "empirical (k of n)" in table
+
+
 def test_accurate_p_columns(reference):
     t = reference.table
+    t = t[t["estimator"].isin(["kde", "nf"])]
     assert t["accurate_target_met"].all() and (t["accurate_runs"] > 0).all()
     p = t["accurate_probability"]
     assert ((t["accurate_ci_low"] <= p) & (p <= t["accurate_ci_high"])).all()
@@ -311,7 +338,8 @@ def test_real_tno_data_at_a_fixed_lateral_speed(tmp_path):
                         n_mc=2000, n_critical=40, n_is=2000)
     run = run_study(preset, X, tmp_path, progress=False, workers=1)
     t = run.table
-    assert len(t) == 4 and (t.n_data == 297).all()
+    assert len(t) == 8 and (t.n_data == 297).all()  # 2 units x (kde, nf, smoothed, empirical)
+    t = t[t.estimator.isin(["kde", "nf"])]
     assert np.isfinite(t[["loglik_test", "probability", "accurate_probability"]]).all().all()
     assert (t["accurate_probability"] > 0).all() and t["true_probability"].isna().all()
     ident = __import__("json").loads((tmp_path / "study.json").read_text())
@@ -454,7 +482,7 @@ def test_report_marks_an_accurate_p_short_of_its_target(reference):
     from scenario_risk.study.report import render
 
     t = reference.table.copy()
-    t.loc[0, "accurate_target_met"] = False
+    t.loc[t.index[t.estimator == "kde"][0], "accurate_target_met"] = False
     identity = {"preset": TINY.identity(), "data": {"name": "x", "rows": 150}, "truth": {"known_density": True}}
     text = render(summarize(t), t, identity)
     assert "short of its target** in 1 of 12 rows" in text and "*" in text.split("## Collision probability")[-1]

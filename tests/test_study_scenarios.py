@@ -61,7 +61,8 @@ def test_rows_carry_the_scenario_driver_and_the_stored_true_p(smoke):
 
     scenario, driver, out, t = smoke
     w = world(scenario)
-    assert len(t) == get_preset("smoke").n_units * 2
+    assert len(t) == get_preset("smoke").n_units * 4  # kde, nf, and the contenders smoothed, empirical
+    t = t[t["estimator"].isin(["kde", "nf"])]
     assert (t["scenario"] == scenario).all() and (t["driver"] == driver).all()
     # the truth of the risk: the world's stored record of this scenario x driver, exactly
     assert (t["true_probability"] == w.true_probability_of(driver)).all()
@@ -210,7 +211,8 @@ def test_an_earlier_manifest_reads_as_the_cut_in_with_the_fsm(tmp_path):
                   workers=1, max_units=0)
     old_policy = {"preset": {"name": "x", "policy": "m:A"}}
     assert upgrade_identity(old_policy)["preset"] == {"name": "x", "policy": "m:A", "scenario": "cut-in",
-                                                      "driver": None, "accurate_max_runs": 50_000_000}
+                                                      "driver": None, "accurate_max_runs": 50_000_000,
+                                                      "contenders": []}
 
 
 # -- bad combinations: exit 2, one line, nothing written --------------------------------------------------------

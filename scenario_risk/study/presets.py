@@ -17,13 +17,18 @@ __all__ = ["Preset", "PRESETS", "get_preset", "paper_fractions", "ESTIMATORS", "
 
 DEFAULT_SCENARIO = "cut-in"
 DEFAULT_DRIVER = "fsm"
-LEGACY_DEFAULTS = {"scenario": DEFAULT_SCENARIO, "driver": DEFAULT_DRIVER, "accurate_max_runs": 50_000_000}
+LEGACY_DEFAULTS = {"scenario": DEFAULT_SCENARIO, "driver": DEFAULT_DRIVER, "accurate_max_runs": 50_000_000,
+                   "contenders": []}
 """Preset fields added after studies were first written, with the value every earlier study had (the cut-in with
 the FSM, or driver None where it ran a policy; the accurate P's cap was accurate_probability's default, 5 x 10^7,
-before it became a preset field): a manifest without them is read with these (results.StudyFolder)."""
+before it became a preset field; no contender beside the two densities): a manifest without them is read with these
+(results.StudyFolder)."""
 
 ESTIMATORS = ("kde", "nf")
 """The compared density estimators: Gaussian KDE with LOO bandwidth, the study's normalizing flow."""
+CONTENDERS = ("smoothed", "empirical")
+"""Answers from the data alone, scored against the truth beside the densities' risk (no density, no
+log-likelihood): `assess`'s default smoothed estimate, and the data points simulated themselves."""
 
 # Flow-protocol fields a preset may override (names of scenario_risk.density.flow.FlowSettings).
 _FLOW_FIELDS = ("n_layers", "hidden_factor", "n_blocks", "dropout", "bn_momentum", "val_fraction", "lr",
@@ -72,6 +77,7 @@ class Preset:
     seed: int = 0
     max_rows: int | None = None
     estimators: tuple[str, ...] = field(default=ESTIMATORS)
+    contenders: tuple[str, ...] = field(default=CONTENDERS)
     accurate_rel: float | None = 0.03
     accurate_max_runs: int = 10_000_000
     data: str = "given"
@@ -103,6 +109,8 @@ class Preset:
         bad = [e for e in self.estimators if e not in ESTIMATORS]
         if bad or not self.estimators:
             raise InputError(f"preset {self.name}: estimators must be among {ESTIMATORS}, got {self.estimators}")
+        if any(c not in CONTENDERS for c in self.contenders):
+            raise InputError(f"preset {self.name}: contenders must be among {CONTENDERS}, got {self.contenders}")
         if self.max_rows is not None and self.max_rows < 10:
             raise InputError(f"preset {self.name}: max_rows must be >= 10, got {self.max_rows}")
         if self.accurate_rel is not None and not 0.0 < self.accurate_rel < 1.0:
@@ -148,6 +156,7 @@ class Preset:
         d["fractions"] = [float(x) for x in self.fractions]
         d["flow"] = {k: v for k, v in self.flow}
         d["estimators"] = list(self.estimators)
+        d["contenders"] = list(self.contenders)
         return d
 
     def with_(self, **changes) -> "Preset":

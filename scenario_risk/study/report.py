@@ -347,9 +347,42 @@ def _system_words(preset: dict) -> str:
     return "the FSM" if driver == "fsm" else f"the {driver} driver"
 
 
+WORLD_ORDER = ("kde", "nf", "smoothed", "empirical")
+WORLD_NAMES = {"kde": "KDE (paper procedure)", "nf": "NF (paper procedure)",
+               "smoothed": "smoothed data (`assess`'s default)", "empirical": "empirical (k of n)"}
+
+
+def world_table(table: pd.DataFrame) -> str | None:
+    """Every contender's P against the world's true P (where the study's data come from a known world): per
+    estimator, over all units and at the largest fraction, the median P / true P, the share of units whose 95 %
+    interval holds the truth, and the median log-width of that interval (ln high / low). None without a truth."""
+    t = table[np.isfinite(table["true_probability"].to_numpy(dtype=float))]
+    if t.empty:
+        return None
+    top = t["fraction"].max()
+    lines = ["| estimator | units | median P / true P | covers the true P | median log-width | at "
+             f"{_pct(top)} of the data: median P / true P | covers | median log-width |", "|---|---:|---:|---:|---:|---:|---:|---:|"]
+
+    def cells(g: pd.DataFrame) -> str:
+        r = g["probability"] / g["true_probability"]
+        cover = (g["ci_low"] <= g["true_probability"]) & (g["true_probability"] <= g["ci_high"])
+        lo = np.maximum(g["ci_low"].to_numpy(dtype=float), 1e-300)
+        w = np.log(np.maximum(g["ci_high"].to_numpy(dtype=float), 1e-300) / lo)
+        return f"{r.median():.3g} | {100 * cover.mean():.0f} % | {np.median(w):.2f}"
+
+    for e in WORLD_ORDER:
+        g = t[t["estimator"] == e]
+        if g.empty:
+            continue
+        lines.append(f"| {WORLD_NAMES[e]} | {len(g)} | {cells(g)} | {cells(g[g['fraction'] == top])} |")
+    return "\n".join(lines)
+
+
 def render(summary: pd.DataFrame, table: pd.DataFrame, identity: dict, wall_s: float | None = None,
            call: str = "") -> str:
     """The report as Markdown (figures referenced by their PNG names in the same folder)."""
+    full = table
+    table = table[table["estimator"].isin(("kde", "nf"))]  # the densities; the contenders are in world_table
     p = identity["preset"]
     fr = table["fraction"].unique()
     n_units = table[["fraction_index", "repetition"]].drop_duplicates().shape[0]
@@ -399,6 +432,14 @@ def render(summary: pd.DataFrame, table: pd.DataFrame, identity: dict, wall_s: f
     lines += ["## Side by side with the paper (highD data; this run's data may differ)" if scenario == "cut-in" else
               f"## Side by side with the paper (its highD cut-ins; this run's {event}s are another scenario, so "
               "only the direction of each finding compares)", "", _paper_table(summary), ""]
+    world = world_table(full) if "true_probability" in full else None
+    if world is not None:
+        lines += ["## Against the world's true P: every answer", "",
+                  "The data come from a world whose true P is known. The KDE and NF rows are the paper procedure's P "
+                  "with its simulation interval under the fitted density (which holds neither the data's "
+                  "uncertainty nor the density's bias); smoothed (`scenario-risk assess`'s default) and empirical "
+                  "(the data points simulated themselves) answer from the same fit part of each split, with "
+                  "intervals that hold the data's uncertainty.", "", world, ""]
     titles = {"loglik_test": "Held-out log-likelihood", "loglik_front": "Log-likelihood on the Pareto fronts",
               "probability": f"Collision probability per {event}"}
     for metric, (stem, _, _) in FIGURES.items():

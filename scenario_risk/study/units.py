@@ -80,6 +80,7 @@ def unit_seeds(study_seed: int, unit: Unit) -> dict[str, int]:
         "risk_seed_nf": _seed(study_seed, unit, _RISK, 1),
         "accurate_seed_kde": _seed(study_seed, unit, _ACCURATE, 0),
         "accurate_seed_nf": _seed(study_seed, unit, _ACCURATE, 1),
+        "risk_seed_smoothed": _seed(study_seed, unit, _RISK, 2),
     }
 
 
@@ -197,6 +198,34 @@ def _accurate(density, preset: Preset, seed: int, paper_p: float) -> dict:
             "accurate_sample_s": a.sample_s, "accurate_s": time.perf_counter() - t}
 
 
+_NO_DENSITY = {"fit_s": 0.0, "flow_batch": 0, "kde_bandwidth": math.nan, "nf_iterations": -1,
+               "nf_val_loglik": math.nan, "loglik_test": math.nan, "loglik_front": math.nan, "loglik_s": 0.0,
+               "collisions_is": 0, "tries_is": 0, "ess": math.nan, "reliable": True, "risk_warnings": 0}
+
+
+def _contenders(X_fit: np.ndarray, preset: Preset, seed: int) -> list[dict]:
+    """The answers from the data alone on the unit's fit part (presets.CONTENDERS): the smoothed estimate (with its
+    interval of data and simulation) and the empirical one (k of n, exact interval), from the same runs."""
+    from scenario_risk.smoothed import smoothed_estimate
+
+    assessor = _assessor(preset)
+    t = time.perf_counter()
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        sm = smoothed_estimate(assessor.simulate, X_fit, valid=assessor.valid, seed=seed)
+    risk_s = time.perf_counter() - t
+    emp = sm.empirical
+    out = {
+        "smoothed": {"probability": sm.probability, "std_error": sm.std_error, "ci_low": sm.ci[0],
+                     "ci_high": sm.ci[1], "collisions_mc": -1, "tries_mc": sm.n_simulations, "risk_s": risk_s},
+        "empirical": {"probability": emp.probability,
+                      "std_error": math.sqrt(emp.probability * (1 - emp.probability) / emp.n),
+                      "ci_low": emp.ci[0], "ci_high": emp.ci[1], "collisions_mc": emp.collisions, "tries_mc": emp.n,
+                      "risk_s": 0.0},
+    }
+    return [{"estimator": c, **_NO_DENSITY, **out[c], **_ACCURATE_NAN} for c in preset.contenders]
+
+
 def _score(density, X_test: np.ndarray, front: np.ndarray) -> dict:
     if X_test.shape[0] == 0:  # fraction 1: no test set, a risk-only unit
         return {"loglik_test": math.nan, "loglik_front": math.nan, "loglik_s": 0.0}
@@ -290,5 +319,8 @@ def run_task(task: Task, context: Context, skip: frozenset[int] = frozenset(),
             row = {**common, "estimator": name_, **row, **_score(density, X_test, front), **risk,
                    **_accurate(density, preset, s[f"accurate_seed_{name_}"], risk["probability"])}
             rows.append(row)
+        if preset.contenders:
+            say(f"{name}: the smoothed and empirical answers of repetition {unit.repetition}")
+            rows += [{**common, **c} for c in _contenders(X[fit], preset, s["risk_seed_smoothed"])]
         out.append((unit, pd.DataFrame(rows)))
     return out
