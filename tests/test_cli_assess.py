@@ -322,3 +322,16 @@ def test_no_empirical_skips_it_and_density_options_need_a_density(table, capsys)
     for flag in (["--method", "paper"], ["--n-is", "500"], ["--bootstrap", "3"], ["--max-simulations", "100"]):
         rc, out, err = run_cli(["--data", str(table), "--quiet", *flag], capsys)
         assert rc == 2 and len(err.strip().splitlines()) == 1 and flag[0] in err and "Traceback" not in err
+
+
+def test_default_with_the_fsm_as_a_policy_equals_the_fused_driver_exactly(table, capsys):
+    # the vector env stepped by the FSM from Python and the fused rollout give identical outcomes, run for run
+    common = ["--data", str(table), "--quiet", "--json", "--rel-error", "0.3"]
+    rc, out, err = run_cli([*common, "--policy", "envs.fsm:FSM"], capsys)
+    assert rc == 0, err
+    policy = json.loads(out)
+    rc, out, err = run_cli(common, capsys)
+    fused = json.loads(out)
+    for key in ("probability", "std_error", "ci_low", "ci_high", "n_simulations", "empirical"):
+        assert policy[key] == fused[key], key
+    assert policy["policy"] == "envs.fsm:FSM" and fused["policy"] == "fsm"
