@@ -96,6 +96,28 @@ def summarise(df: pd.DataFrame) -> pd.DataFrame:
     return pd.DataFrame(out)
 
 
+def markdown(table: pd.DataFrame) -> str:
+    """Per (source, driver, n): coverage, median P / true P, relative RMSE and median log-width of the smoothed
+    answer beside the empirical one's (and the plain KDE's where it ran), and the RMSE ratio empirical / smoothed."""
+    head = ("| source | driver | n | n x P | sets | smoothed: coverage, P/true, rel. RMSE, log-width | empirical: "
+            "coverage, P/true, rel. RMSE, log-width | RMSE empirical / smoothed | plain KDE: sets, coverage, P/true |")
+    lines = [head, "|---|---|---:|---:|---:|---|---|---:|---|"]
+    for (src, drv, n), g in table.groupby(["scenario", "driver", "n"], sort=False):
+        r = g.set_index("estimator")
+
+        def cells(e: str) -> str:
+            x = r.loc[e]
+            return (f"{x['coverage %']:.0f} %, {x['median P/true']:.2f}, {x['rel. RMSE']:.3f}, "
+                    f"{x['median log-width']:.2f}")
+
+        sm, emp = r.loc["smoothed"], r.loc["empirical"]
+        kde = (f"{r.loc['kde', 'sets']}, {r.loc['kde', 'coverage %']:.0f} %, {r.loc['kde', 'median P/true']:.2f}"
+               if "kde" in r.index else "")
+        lines.append(f"| {src} | {drv} | {n} | {sm['n x true P']:.3g} | {sm['sets']} | {cells('smoothed')} | "
+                     f"{cells('empirical')} | {emp['rel. RMSE'] / sm['rel. RMSE']:.2f} | {kde} |")
+    return "\n".join(lines)
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--rows", default=",".join(WORLD_ROWS),
@@ -108,11 +130,14 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--kde-rel-error", type=float, default=0.1)
     ap.add_argument("--out", default=None, help="CSV of every data set's answers")
     ap.add_argument("--summarise", nargs="+", default=None, metavar="CSV", help="only print the table of CSVs")
+    ap.add_argument("--markdown", action="store_true", help="with --summarise: one Markdown row per source and "
+                    "driver, the estimators side by side")
     args = ap.parse_args(argv)
     print(f"python scripts/validate_world.py {' '.join(argv if argv is not None else sys.argv[1:])}", flush=True)
     if args.summarise:
         df = pd.concat([pd.read_csv(f) for f in args.summarise], ignore_index=True)
-        print(summarise(df).to_string(index=False, float_format=lambda v: f"{v:.3g}"))
+        table = summarise(df)
+        print(markdown(table) if args.markdown else table.to_string(index=False, float_format=lambda v: f"{v:.3g}"))
         return 0
     rows = []
     t0 = time.perf_counter()
