@@ -15,8 +15,9 @@ bundled worlds, a bias that no bootstrap interval holds. Here the smoothing is k
   is independent per point), so var(c) / n is the estimate's whole variance, data and simulation together, with
   no bootstrap. The 95 % interval is Clopper-Pearson at the effective sample size n_eff = P(1 - P) / se^2 and
   k_eff = n_eff P (Korn & Graubard 1998), which for a rare event is as asymmetric as the binomial's.
-- The simulation's own share of that variance, sum_i var_j(c_ij) / m / n^2, is held to the precision target
-  (rel_error): m doubles until its 95 % half-width is at most rel_error x P, or the cap on simulations is reached.
+- The simulation's own share of that variance, sum_i var_j(c_ij) / m / n^2, is held small: m doubles until its 95 %
+  half-width is at most rel_error x P, or it is at most sim_share (5 %) of the whole variance (the simulation then
+  widens the interval by at most 2.5 %), or the cap on simulations is reached.
 
 With h -> 0 every x_ij is x_i and c_i = R(x_i): the empirical estimate "k of n collide", which the same call
 computes from the data points' own runs (`empirical`). The bandwidths (0.15, 0.30 in scaled log units; the KDE's
@@ -40,6 +41,9 @@ from scenario_risk.empirical import Empirical
 DEFAULT_BANDWIDTHS = (0.15, 0.30)
 DEFAULT_DRAWS = 32
 DEFAULT_REL_ERROR = 0.05
+# ... or until the simulation's share of the estimate's variance is at most this (it then widens the interval by at
+# most 2.5 %): where the data's error dominates, more draws per point would not narrow the interval.
+DEFAULT_SIM_SHARE = 0.05
 DEFAULT_MAX_SIMULATIONS = 10_000_000
 # Redraws of a neighbour outside the valid set before the data point itself stands in for it.
 VALID_REDRAWS = 20
@@ -63,6 +67,7 @@ class SmoothedEstimate:
     n_simulations: int
     rel_error: float | None
     target_met: bool
+    sim_share: float | None
     log_columns: tuple[bool, ...]
     seed: int | None
     per_point: np.ndarray = field(repr=False, default_factory=lambda: np.zeros(0))
@@ -79,7 +84,8 @@ class SmoothedEstimate:
             "interval": "data and simulation together (Clopper-Pearson at the effective sample size)",
             "sim_std_error": self.sim_std_error,
             "sim_rel_half_width": None if math.isinf(self.sim_rel_half_width) else self.sim_rel_half_width,
-            "rel_error_target": self.rel_error, "target_met": self.target_met,
+            "rel_error_target": self.rel_error, "sim_share_target": self.sim_share, "target_met": self.target_met,
+            "sim_share": None if not self.std_error > 0 else (self.sim_std_error / self.std_error) ** 2,
             "bandwidths": list(self.bandwidths), "plain": list(self.plain), "n_data": self.n_data,
             "draws_per_point_and_bandwidth": self.draws, "n_simulations": self.n_simulations,
             "log_columns": list(self.log_columns), "seed": self.seed,
@@ -162,6 +168,7 @@ def smoothed_estimate(
     bandwidths: tuple[float, float] = DEFAULT_BANDWIDTHS,
     draws: int = DEFAULT_DRAWS,
     rel_error: float | None = DEFAULT_REL_ERROR,
+    sim_share: float | None = DEFAULT_SIM_SHARE,
     max_simulations: int = DEFAULT_MAX_SIMULATIONS,
     seed: int | np.random.Generator | None = 0,
     empirical: bool = True,
@@ -172,7 +179,8 @@ def smoothed_estimate(
     simulate: X (k, d) -> DataFrame with a bool `collision` column (e.g. `Assessor.simulate`). valid: X -> (k,)
     bool, the set every run must lie in (default all). bandwidths: (h1, h2) in scaled log units. draws: runs per
     data point and bandwidth to start with. rel_error: the simulation share's 95 % half-width aimed for, as a
-    fraction of P (None: one pass of `draws`). max_simulations: cap on all runs. empirical: also simulate the data
+    fraction of P; sim_share: or the simulation's share of the whole variance (either stops the doubling of the
+    draws; both None: one pass of `draws`). max_simulations: cap on all runs. empirical: also simulate the data
     points themselves (n runs; False: `empirical` is None). Data points outside the valid set are left out (the
     empirical estimate counts them as `excluded`). value: each run's value in [0, 1] from its outcomes (default the
     collision flag; e.g. collision x P(injury | impact speed) for P(injury collision)); the empirical estimate stays
@@ -185,6 +193,8 @@ def smoothed_estimate(
         raise ValueError(f"draws must be a whole number >= 2, got {draws!r}")
     if rel_error is not None and not (0 < rel_error < 1):
         raise ValueError(f"rel_error must lie in (0, 1) or be None, got {rel_error!r}")
+    if sim_share is not None and not (0 < sim_share < 1):
+        raise ValueError(f"sim_share must lie in (0, 1) or be None, got {sim_share!r}")
     valid = valid or (lambda Y: np.ones(len(Y), dtype=bool))
     inside = np.asarray(valid(X), dtype=bool)
     excluded = int((~inside).sum())
@@ -222,17 +232,20 @@ def smoothed_estimate(
         p = float(per_point.mean())
         var_within = np.maximum(comb2 / m_total - per_point**2, 0.0) * m_total / (m_total - 1)
         sim_se = float(math.sqrt(var_within.sum() / m_total) / n)
-        met = rel_error is None or (p > 0 and sampling.Z95 * sim_se <= rel_error * p)
+        se = float(per_point.std(ddof=1) / math.sqrt(n))
+        met = ((rel_error is None and sim_share is None)
+               or (rel_error is not None and p > 0 and sampling.Z95 * sim_se <= rel_error * p)
+               or (sim_share is not None and sim_se**2 <= sim_share * se**2))
         if met or n_sim + 2 * n * m_total > max_simulations:
             break
         m_next = m_total  # double the draws per point
 
-    se = float(per_point.std(ddof=1) / math.sqrt(n))
     probability = max(p, 0.0)
     ci = effective_binomial_interval(probability, se, n)
     plain = tuple(float(v) for v in sums.mean(0) / m_total)
     return SmoothedEstimate(
         probability=probability, std_error=se, ci=ci, sim_std_error=sim_se, bandwidths=tuple(map(float, bandwidths)),
         plain=plain, empirical=emp, n_data=n, draws=m_total, n_simulations=n_sim, rel_error=rel_error,
-        target_met=bool(met), log_columns=tuple(bool(v) for v in log_cols), seed=seed_value, per_point=per_point,
+        target_met=bool(met), sim_share=sim_share, log_columns=tuple(bool(v) for v in log_cols), seed=seed_value,
+        per_point=per_point,
     )

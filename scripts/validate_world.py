@@ -7,13 +7,15 @@ the cut-in's heavy-tailed exposures), each answered by
   simulated at two bandwidths, extrapolated to zero; interval from the per-point values, data and simulation),
 - empirical: the data points simulated themselves, k / n with its Clopper-Pearson interval,
 - kde (the first --kde-sets data sets of a row): `assess --density kde`, P under the KDE with its combined
-  (simulation + 20 bootstrap refits) interval, at --kde-rel-error simulation precision,
+  (simulation + 20 bootstrap refits) interval, at --kde-rel-error simulation precision; nf the same with the
+  normalizing flow (--nf-sets, 5 refits),
 
 scored against the source's true P: coverage of the truth by the estimator's widest interval, median P / true P,
 relative RMSE, median log-width of the interval (natural log of high / low). Data set s of a row is drawn with
-seed [s, 1]; the settings of the smoothed estimator were chosen on seeds 0-9 and 1000-1039, so report on 2000 up.
+seed [s, 1]; the settings of the smoothed estimator were chosen on seeds 0-59 and 1000-1039; seeds 2000-2099 and
+3000-3099 reported earlier versions (docs/benchmarks); the current table is on seeds 4000-4099.
 
-    python scripts/validate_world.py --sets 100 --seed-start 2000 --out docs/benchmarks/validate_world_2916.csv
+    python scripts/validate_world.py --sets 100 --seed-start 4000 --kde-sets 10 --out docs/benchmarks/validate_world_2916.csv
     python scripts/validate_world.py --rows cut-in:fsm,lead-braking:reg157 --n-data 300 --sets 100 ...
     python scripts/validate_world.py --summarise FILE.csv [FILE.csv ...]
 """
@@ -49,7 +51,7 @@ def _source(name: str):
     raise ValueError(f"unknown source {name!r}")
 
 
-def one_set(source, scenario, exposure, driver, truth, seed, n_data, kde) -> list[dict]:
+def one_set(source, scenario, exposure, driver, truth, seed, n_data, kde, nf=None) -> list[dict]:
     from scenario_risk import sampling
     from scenario_risk.assessor import Assessor
     from scenario_risk.smoothed import smoothed_estimate
@@ -78,6 +80,19 @@ def one_set(source, scenario, exposure, driver, truth, seed, n_data, kde) -> lis
         lo, hi = est.widest_ci
         rows.append(dict(base, estimator="kde", p=est.probability, lo=lo, hi=hi,
                          seconds=time.perf_counter() - t0, simulations=est.n_simulations))
+    if nf is not None:
+        from scenario_risk.commands.assess import DEFAULT_BOOTSTRAP, _refitter
+        from scenario_risk.density import NormalizingFlow
+
+        t0 = time.perf_counter()
+        fitted = NormalizingFlow(seed=seed).fit(X)
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            est = assessor.estimate(fitted, seed=seed, rel_error=nf, n_bootstrap=DEFAULT_BOOTSTRAP["nf"], data=X,
+                                    refit=_refitter("nf", fitted, seed))
+        lo, hi = est.widest_ci
+        rows.append(dict(base, estimator="nf", p=est.probability, lo=lo, hi=hi,
+                         seconds=time.perf_counter() - t0, simulations=est.n_simulations))
     return rows
 
 
@@ -86,7 +101,8 @@ def summarise(df: pd.DataFrame) -> pd.DataFrame:
     for (scenario, driver, n_data, estimator), g in df.groupby(["scenario", "driver", "n_data", "estimator"],
                                                                 sort=False):
         r = g["p"] / g["truth"]
-        width = np.log(np.maximum(g["hi"], 1e-300) / np.maximum(g["lo"], 1e-300))
+        with np.errstate(divide="ignore"):  # a lower bound of 0: infinite log-width
+            width = np.log(g["hi"] / g["lo"])
         covered = (g["lo"] <= g["truth"]) & (g["truth"] <= g["hi"])
         out.append({"scenario": scenario, "driver": driver, "n": n_data, "estimator": estimator, "sets": len(g),
                     "seeds": f"{g['seed'].min()}-{g['seed'].max()}", "n x true P": g["truth"].iloc[0] * n_data,
@@ -100,7 +116,7 @@ def markdown(table: pd.DataFrame) -> str:
     """Per (source, driver, n): coverage, median P / true P, relative RMSE and median log-width of the smoothed
     answer beside the empirical one's (and the plain KDE's where it ran), and the RMSE ratio empirical / smoothed."""
     head = ("| source | driver | n | n x P | sets | smoothed: coverage, P/true, rel. RMSE, log-width | empirical: "
-            "coverage, P/true, rel. RMSE, log-width | RMSE empirical / smoothed | plain KDE: sets, coverage, P/true |")
+            "coverage, P/true, rel. RMSE, log-width | RMSE empirical / smoothed | plain KDE, NF: sets, coverage, P/true |")
     lines = [head, "|---|---|---:|---:|---:|---|---|---:|---|"]
     for (src, drv, n), g in table.groupby(["scenario", "driver", "n"], sort=False):
         r = g.set_index("estimator")
@@ -111,10 +127,10 @@ def markdown(table: pd.DataFrame) -> str:
                     f"{x['median log-width']:.2f}")
 
         sm, emp = r.loc["smoothed"], r.loc["empirical"]
-        kde = (f"{r.loc['kde', 'sets']}, {r.loc['kde', 'coverage %']:.0f} %, {r.loc['kde', 'median P/true']:.2f}"
-               if "kde" in r.index else "")
+        plain = "; ".join(f"{e.upper()} {r.loc[e, 'sets']}, {r.loc[e, 'coverage %']:.0f} %, "
+                          f"{r.loc[e, 'median P/true']:.2f}" for e in ("kde", "nf") if e in r.index)
         lines.append(f"| {src} | {drv} | {n} | {sm['n x true P']:.3g} | {sm['sets']} | {cells('smoothed')} | "
-                     f"{cells('empirical')} | {emp['rel. RMSE'] / sm['rel. RMSE']:.2f} | {kde} |")
+                     f"{cells('empirical')} | {emp['rel. RMSE'] / sm['rel. RMSE']:.2f} | {plain} |")
     return "\n".join(lines)
 
 
@@ -125,9 +141,12 @@ def main(argv: list[str] | None = None) -> int:
                          "(t-mixture, log-t2); 'heavy' names the 8 heavy-tailed rows (default: the 12 world rows)")
     ap.add_argument("--n-data", type=int, default=2916)
     ap.add_argument("--sets", type=int, default=100)
-    ap.add_argument("--seed-start", type=int, default=2000)
+    ap.add_argument("--seed-start", type=int, default=4000)
     ap.add_argument("--kde-sets", type=int, default=0, help="data sets per row also answered by the plain KDE")
     ap.add_argument("--kde-rel-error", type=float, default=0.1)
+    ap.add_argument("--nf-sets", type=int, default=0, help="data sets per row also answered by the plain NF "
+                    "(`assess --density nf`: its combined interval, 5 refits)")
+    ap.add_argument("--nf-rel-error", type=float, default=0.1)
     ap.add_argument("--out", default=None, help="CSV of every data set's answers")
     ap.add_argument("--summarise", nargs="+", default=None, metavar="CSV", help="only print the table of CSVs")
     ap.add_argument("--markdown", action="store_true", help="with --summarise: one Markdown row per source and "
@@ -148,7 +167,8 @@ def main(argv: list[str] | None = None) -> int:
         for k in range(args.sets):
             seed = args.seed_start + k
             kde = args.kde_rel_error if k < args.kde_sets else None
-            rows += one_set(source, scenario, exposure, driver, truth, seed, args.n_data, kde)
+            nf = args.nf_rel_error if k < args.nf_sets else None
+            rows += one_set(source, scenario, exposure, driver, truth, seed, args.n_data, kde, nf)
         df = pd.DataFrame(rows)
         if args.out:
             df.to_csv(args.out, index=False)

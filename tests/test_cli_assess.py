@@ -285,7 +285,7 @@ def test_default_is_the_smoothed_estimate_with_the_empirical_beside_it(capsys):
     assert s["density"] == "smoothed" and s["estimator"].startswith("smoothed data")
     assert s["empirical"]["collisions"] == k and s["empirical"]["n"] == 2916
     assert s["empirical"]["probability"] == k / 2916 and s["ci_low"] <= s["probability"] <= s["ci_high"]
-    assert s["target_met"] and s["sim_rel_half_width"] <= 0.05 and s["warnings"] == []
+    assert s["target_met"] and (s["sim_rel_half_width"] <= 0.05 or s["sim_share"] <= 0.05) and s["warnings"] == []
     for key in ("probability", "std_error", "ci_low", "ci_high", "n_mc", "n_is"):
         assert key in s
     rc, out, err = run_cli(["--quiet"], capsys)

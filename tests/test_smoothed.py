@@ -82,10 +82,16 @@ def test_removes_the_smoothing_bias_of_a_log_normal_world_and_covers_its_p():
 
 def test_the_simulation_share_meets_its_target_by_doubling_the_draws():
     X = np.exp(np.random.default_rng(1).normal(0.6, 0.5, size=(500, 2)))
-    e = smoothed_estimate(threshold_sim, X, draws=4, rel_error=0.05, seed=2)
+    e = smoothed_estimate(threshold_sim, X, draws=4, rel_error=0.05, sim_share=None, seed=2)
     assert e.target_met and e.sim_rel_half_width <= 0.05 and e.draws in {4 * 2**k for k in range(12)}
-    capped = smoothed_estimate(threshold_sim, X, draws=4, rel_error=0.001, seed=2, max_simulations=30_000)
+    capped = smoothed_estimate(threshold_sim, X, draws=4, rel_error=0.001, sim_share=None, seed=2,
+                               max_simulations=30_000)
     assert not capped.target_met and capped.n_simulations <= 30_000
+    # the share rule: the simulation's part of the variance at most 5 % of the whole, and not long before it
+    shared = smoothed_estimate(threshold_sim, X, draws=4, rel_error=None, sim_share=0.05, seed=2)
+    assert shared.target_met and (shared.sim_std_error / shared.std_error) ** 2 <= 0.05
+    half = smoothed_estimate(threshold_sim, X, draws=shared.draws // 2, rel_error=None, sim_share=None, seed=2)
+    assert shared.draws == 4 or (half.sim_std_error / half.std_error) ** 2 > 0.05
 
 
 def test_a_constant_column_is_not_smoothed_and_bad_input_is_refused():

@@ -69,8 +69,9 @@ def register(subparsers) -> None:
                         "else adaptive; adaptive: staged, defensive importance sampling; paper: the study's "
                         "one-stage procedure")
     p.add_argument("--rel-error", type=_fraction, default=None, metavar="R",
-                   help="keep simulating until the 95 %% half-width is at most R x P (default 0.05 for auto; "
-                        "adaptive and paper: their fixed budget unless given)")
+                   help="keep simulating until the 95 %% half-width is at most R x P (kde and nf: default 0.05 for "
+                        "auto; adaptive and paper: their fixed budget unless given; smoothed: the simulation's share "
+                        "of the interval, by default +-5 %% or 5 %% of the variance, whichever comes first)")
     p.add_argument("--max-simulations", type=whole_number(1), default=None, metavar="N",
                    help="cap on all simulations (default 1e7); the output says when it stopped the run first")
     p.add_argument("--wide-kernel", choices=("gaussian", "student"), default=None,
@@ -261,7 +262,8 @@ def _assessor(args, policy, fixed, progress: bool):
 def _run_smoothed(args, X, policy, fixed, progress, say, t_start) -> int:
     """The default answer: P of the world from the data (scenario_risk.smoothed)."""
     from scenario_risk.empirical import disagreement
-    from scenario_risk.smoothed import DEFAULT_DRAWS, DEFAULT_MAX_SIMULATIONS, DEFAULT_REL_ERROR, smoothed_estimate
+    from scenario_risk.smoothed import (DEFAULT_DRAWS, DEFAULT_MAX_SIMULATIONS, DEFAULT_REL_ERROR, DEFAULT_SIM_SHARE,
+                                        smoothed_estimate)
 
     one_pass = len(X) * (1 + 2 * DEFAULT_DRAWS)
     if args.max_simulations is not None and args.max_simulations < one_pass:
@@ -271,8 +273,11 @@ def _run_smoothed(args, X, policy, fixed, progress, say, t_start) -> int:
     assessor = _assessor(args, policy, fixed, progress)
     say(f"simulating the {len(X)} {_events(args.scenario)} of the data and their kernel neighbourhoods ...")
     t0 = time.perf_counter()
+    # --rel-error R asks for that simulation precision alone; by default the draws also stop once the simulation's
+    # share of the variance is small (DEFAULT_SIM_SHARE), where the data's error dominates
     est = smoothed_estimate(assessor.simulate, X, valid=assessor.valid, seed=args.seed,
                             rel_error=args.rel_error or DEFAULT_REL_ERROR,
+                            sim_share=DEFAULT_SIM_SHARE if args.rel_error is None else None,
                             max_simulations=args.max_simulations or DEFAULT_MAX_SIMULATIONS,
                             empirical=args.empirical)
     t_est = time.perf_counter() - t0
@@ -311,6 +316,8 @@ def _smoothed_text(est, summary: dict, args) -> str:
     lo, hi = est.ci
     h1, h2 = est.bandwidths
     sim_hw = "" if not est.probability > 0 else f" (+-{100 * est.sim_rel_half_width:.1f} %)"
+    share = summary.get("sim_share")
+    sim_hw += "" if share is None else f", {100 * share:.1f} % of the variance"
     lines = [
         f"data: {summary['data']} ({summary['n_data']} {_events(args.scenario)}); estimator: smoothed data, "
         f"extrapolated to zero bandwidth; estimated in {summary['estimate_seconds']:.1f} s",
@@ -322,8 +329,10 @@ def _smoothed_text(est, summary: dict, args) -> str:
         f"and {h2:g} (scaled log units, the same draws at both), extrapolated linearly in h^2 to h = 0; "
         f"{est.n_simulations} simulations in all",
         f"  simulation's share: std. error {est.sim_std_error:.2g}{sim_hw}"
-        + ("" if est.target_met else f"; precision target +-{100 * est.rel_error:g} % not reached (cap on "
-                                     "simulations)"),
+        + ("" if est.target_met else "; precision target (" + (f"+-{100 * est.rel_error:g} %" if est.rel_error
+                                     else "") + (" or " if est.rel_error and est.sim_share else "")
+                                     + (f"{100 * est.sim_share:g} % of the variance" if est.sim_share else "")
+                                     + ") not reached: the cap on simulations stopped it"),
         f"  before the extrapolation (the log-space KDE of each bandwidth): P = {est.plain[0]:.3g} at h = {h1:g}, "
         f"{est.plain[1]:.3g} at h = {h2:g}",
     ]
