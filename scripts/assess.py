@@ -1,6 +1,6 @@
 """Recipe: estimate the FSM's cut-in collision probability over a KDE fitted on the bundled data.
 
-The same steps as `scenario-risk assess`, through the public API:
+The same steps as `scenario-risk assess --density kde`, through the public API:
 
     python scripts/assess.py [--method adaptive|paper] [--seed S] [--plot assessment.png]
 """
