@@ -34,7 +34,8 @@ def one(seed: int, hours: float, lam0: float) -> dict:
     term = SmoothedDriver("cut-in", "fsm", {"collision": est}).term("collision", ExposureRate(k, float(hours), "hour"))
     t = total([term])
     lo, hi = t.ci()
-    return {"seed": seed, "hours": hours, "k": k, "p": est.probability, "expected": t.expected, "lo": lo, "hi": hi}
+    return {"seed": seed, "hours": hours, "k": k, "p": est.probability, "expected": t.expected, "lo": lo, "hi": hi,
+            "p_lo": est.ci[0], "p_hi": est.ci[1]}
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -51,18 +52,21 @@ def main(argv: list[str] | None = None) -> int:
     truth = lam0 * SyntheticWorld().true_probability
     print(f"truth: lambda_0 {lam0:.4g} per hour x P_true {SyntheticWorld().true_probability:.4g} = {truth:.4g} "
           "collisions per vehicle-hour (the FSM)")
-    print("hours  seeds        coverage  median estimate / truth  median half-width (high - low) / 2 / estimate")
+    p_true = SyntheticWorld().true_probability
+    print("hours  seeds        coverage  median estimate / truth  median half-width (high - low) / 2 / estimate"
+          "  | P's own interval covers P_true")
     t0 = time.perf_counter()
     for hours in args.hours:
         rows = [one(s, hours, lam0) for s in range(args.seed_start, args.seed_start + args.seeds)]
         e = np.array([r["expected"] for r in rows])
         lo, hi = np.array([r["lo"] for r in rows]), np.array([r["hi"] for r in rows])
         cover = np.mean((lo <= truth) & (truth <= hi))
+        cover_p = np.mean([r["p_lo"] <= p_true <= r["p_hi"] for r in rows])
         with np.errstate(divide="ignore", invalid="ignore"):
             half = np.median((hi - lo) / 2 / e)
         print(f"{hours:5g}  {args.seed_start}-{args.seed_start + args.seeds - 1}  {100 * cover:6.1f} %  "
               f"{np.median(e / truth):22.3f}  +-{100 * half:.0f} %   (median k {np.median([r['k'] for r in rows]):.0f}; "
-              f"{time.perf_counter() - t0:.0f} s)", flush=True)
+              f"{time.perf_counter() - t0:.0f} s)  | {100 * cover_p:.1f} %", flush=True)
     return 0
 
 
