@@ -39,16 +39,21 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--repeat", type=int, default=3)
     ap.add_argument("--out", action="store_true", help="also write the output files (--out DIR: runs, plot)")
     ap.add_argument("--method", default="auto", choices=["auto", "adaptive", "paper"])
+    ap.add_argument("--rel-error", default=None, help="passed on to assess (smoothed: the +-R simulation precision "
+                    "alone, in place of the default's rule)")
     args = ap.parse_args(argv)
     print(f"cpus: {os.cpu_count()}, load average: {os.getloadavg()[0]:.1f}")
     for density in args.density:
         walls, last = [], {}
         for _ in range(args.repeat):
-            wall, last = time_assess(density, [] if density == "smoothed" else ["--method", args.method], args.out)
+            extra = [] if density == "smoothed" else ["--method", args.method]
+            extra += [] if args.rel_error is None else ["--rel-error", args.rel_error]
+            wall, last = time_assess(density, extra, args.out)
             walls.append(wall)
         if density == "smoothed":
             emp = last["empirical"]
-            print(f"smoothed{' --out' if args.out else ''}: wall {statistics.median(walls):.1f} s median of "
+            tag = ("" if args.rel_error is None else f" --rel-error {args.rel_error}") + (" --out" if args.out else "")
+            print(f"smoothed{tag}: wall {statistics.median(walls):.1f} s median of "
                   f"{args.repeat} (min {min(walls):.1f}, max {max(walls):.1f}); estimate "
                   f"{last['estimate_seconds']:.1f} s, {last['n_simulations']} simulations; P = "
                   f"{last['probability']:.3e}, 95 % interval (data and simulation) [{last['ci_low']:.3e}, "
