@@ -156,7 +156,7 @@ def test_resume_after_stop_equals_uninterrupted(data, reference, tmp_path):
     """Stop after 1, then after 2 more units (mid-task: flow_group = 2), leave a stale temp file, resume."""
     X, world = data
     first = _run(X, world, tmp_path, workers=1, max_units=1)
-    assert first.ran == 1 and not first.complete and len(first.table) == 2  # the partial table so far
+    assert first.ran == 1 and not first.complete and len(first.table) == 4  # the partial table so far (4 answers)
     stale = tmp_path / "units" / ".f01_r000.parquet.999.tmp"
     stale.write_bytes(b"half-written")  # what an interrupted write leaves behind
     second = _run(X, world, tmp_path, workers=1, max_units=2)
