@@ -34,8 +34,11 @@ def one(seed: int, hours: float, lam0: float) -> dict:
     term = SmoothedDriver("cut-in", "fsm", {"collision": est}).term("collision", ExposureRate(k, float(hours), "hour"))
     t = total([term])
     lo, hi = t.ci()
+    from scenario_risk.rate.propagated import propagated_interval
+
+    plo, phi = propagated_interval([(term.rate, est.probability, est.std_error, est.n_data)], seed=seed)
     return {"seed": seed, "hours": hours, "k": k, "p": est.probability, "expected": t.expected, "lo": lo, "hi": hi,
-            "p_lo": est.ci[0], "p_hi": est.ci[1]}
+            "p_lo": est.ci[0], "p_hi": est.ci[1], "prop_lo": plo, "prop_hi": phi}
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -54,7 +57,7 @@ def main(argv: list[str] | None = None) -> int:
           "collisions per vehicle-hour (the FSM)")
     p_true = SyntheticWorld().true_probability
     print("hours  seeds        coverage  median estimate / truth  median half-width (high - low) / 2 / estimate"
-          "  | P's own interval covers P_true")
+          "  | P's own interval covers P_true | propagated interval: coverage, median half-width")
     t0 = time.perf_counter()
     for hours in args.hours:
         rows = [one(s, hours, lam0) for s in range(args.seed_start, args.seed_start + args.seeds)]
@@ -62,11 +65,14 @@ def main(argv: list[str] | None = None) -> int:
         lo, hi = np.array([r["lo"] for r in rows]), np.array([r["hi"] for r in rows])
         cover = np.mean((lo <= truth) & (truth <= hi))
         cover_p = np.mean([r["p_lo"] <= p_true <= r["p_hi"] for r in rows])
+        cover_prop = np.mean([r["prop_lo"] <= truth <= r["prop_hi"] for r in rows])
+        half_prop = np.median([(r["prop_hi"] - r["prop_lo"]) / 2 / r["expected"] for r in rows if r["expected"] > 0])
         with np.errstate(divide="ignore", invalid="ignore"):
             half = np.median((hi - lo) / 2 / e)
         print(f"{hours:5g}  {args.seed_start}-{args.seed_start + args.seeds - 1}  {100 * cover:6.1f} %  "
               f"{np.median(e / truth):22.3f}  +-{100 * half:.0f} %   (median k {np.median([r['k'] for r in rows]):.0f}; "
-              f"{time.perf_counter() - t0:.0f} s)  | {100 * cover_p:.1f} %", flush=True)
+              f"{time.perf_counter() - t0:.0f} s)  | {100 * cover_p:.1f} % | {100 * cover_prop:.1f} %, "
+              f"+-{100 * half_prop:.0f} %", flush=True)
     return 0
 
 

@@ -310,6 +310,10 @@ def test_smoothed_total_is_the_rate_times_the_smoothed_p_and_the_empirical_count
         t = summary["totals_smoothed"][f"fsm/collision/{unit}"]
         assert t["expected"] == stated_rate("cut-in", unit).rate * est.probability
         assert t["ci_low"] < t["expected"] < t["ci_high"]
+        from scenario_risk.rate.propagated import propagated_interval
+
+        assert (t["ci_low"], t["ci_high"]) == propagated_interval(
+            [(stated_rate("cut-in", unit), est.probability, est.std_error, est.n_data)])
     rc, stdout, _ = run(["rate", "--driver", "fsm", "--bootstrap", "3", "--no-bias-aware", "--no-smoothed-total",
                          "--json", "--quiet"])
     assert rc == 0 and "totals_smoothed" not in json.loads(stdout)

@@ -190,3 +190,21 @@ def test_density_error_from_few_refits_gets_the_t_quantile_and_covers():
     se = math.sqrt(0.95 * 0.05 / n)
     assert abs(hit_t / n - 0.95) < 3.5 * se
     assert abs(hit_z / n - 2 * stats.t.cdf(Z975, B - 1) + 1) < 3.5 * se
+
+
+def test_propagated_interval_against_the_exact_law_of_one_factor():
+    # a known rate (a huge count: lambda almost fixed) times P ~ Beta: the interval is lambda times the Beta's
+    # quantiles (oracle: scipy), to within the Monte Carlo error of 2e5 draws
+    from scipy import stats
+
+    from scenario_risk.rate.exposure import ExposureRate
+    from scenario_risk.rate.propagated import effective_beta, propagated_interval
+
+    rate = ExposureRate(10**9, 10**9 / 2.0, "hour")  # 2 per hour, relative s.d. 3e-5
+    p, se, n = 0.004, 0.0015, 3000
+    a, b = effective_beta(p, se, n)
+    assert a - 0.5 == pytest.approx(p * (p * (1 - p) / se**2)) and a + b == pytest.approx(p * (1 - p) / se**2 + 1)
+    lo, hi = propagated_interval([(rate, p, se, n)], draws=200_000, seed=3)
+    assert lo == pytest.approx(2 * stats.beta.ppf(0.025, a, b), rel=0.02)
+    assert hi == pytest.approx(2 * stats.beta.ppf(0.975, a, b), rel=0.02)
+    assert effective_beta(0.0, 0.0, 100) == (0.5, 100.5)

@@ -160,7 +160,8 @@ def run(args: argparse.Namespace) -> int:
     if tot_bias is not None:
         summary["totals_bias_aware"] = {f"{d}/{k}/{u}": t.to_dict() for (d, k, u), t in tot_bias.items()}
     if tot_world is not None:
-        summary["totals_smoothed"] = {f"{d}/{k}/{u}": t.to_dict() for (d, k, u), t in tot_world.items()}
+        summary["totals_smoothed"] = {f"{d}/{k}/{u}": _propagated(t.to_dict(), world_results, rates, d, k, u)
+                                      for (d, k, u), t in tot_world.items()}
         summary["per_event_smoothed"] = [r.to_dict() for r in world_results]
     if args.out is not None:
         summary["files"] = {k: str(args.out / f) for k, f in
@@ -172,6 +173,19 @@ def run(args: argparse.Namespace) -> int:
     else:
         print(_text(summary))
     return 0
+
+
+def _propagated(t: dict, world_results, rates, driver: str, kind: str, unit: str) -> dict:
+    """A smoothed total's interval from its factors' own laws (scenario_risk.rate.propagated: the log-normal of
+    the mean and variance misses a P interval's skew; validated in scripts/validate_rate_smoothed.py); the
+    log-normal one is kept beside it."""
+    from scenario_risk.rate.propagated import propagated_interval
+
+    terms = [(rates[(r.scenario, unit)], r.estimates[kind].probability, r.estimates[kind].std_error,
+              r.estimates[kind].n_data) for r in world_results if r.driver == driver]
+    lo, hi = propagated_interval(terms)
+    return {**t, "lognormal_ci_low": t["ci_low"], "lognormal_ci_high": t["ci_high"], "ci_low": lo, "ci_high": hi,
+            "interval": "propagated: Gamma (rate) x Beta at the effective sample size (P), Monte Carlo quantiles"}
 
 
 def _count_rows(path: Path) -> int:
@@ -310,7 +324,8 @@ def _text(s: dict) -> str:
                         f"[{e['ci_low']:.3g}, {e['ci_high']:.3g}]"))
     if "totals_smoothed" in s:
         lines.append("smoothed: the totals from the smoothed estimates of P (scenario_risk.smoothed: data and "
-                     "simulation in one per-point variance, no smoothing bias to first order); --no-smoothed-total "
+                     "simulation in one per-point variance, no smoothing bias to first order), their intervals "
+                     "propagated from each factor's own law (scenario_risk.rate.propagated); --no-smoothed-total "
                      "skips them")
     lines.append("the interval holds the exposure count, the simulation and the density refits; not the choice of "
                  "density estimator" + ("" if "totals_bias_aware" in s else " nor its smoothing bias (no bias-aware "
