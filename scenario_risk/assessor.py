@@ -613,34 +613,6 @@ class Assessor:
         """
         if empirical and data is None:
             raise ValueError("empirical=True needs the data the density was fitted on (data=)")
-        est = self._estimate(density, method, n_mc, n_critical, n_is, seed, options=options, rel_error=rel_error,
-                             max_simulations=max_simulations, n_bootstrap=n_bootstrap, data=data, refit=refit)
-        if not empirical:
-            return est
-        data = np.asarray(data, dtype=float)
-        inside = np.asarray(self.valid(data), dtype=bool)
-        emp = Empirical.from_outcomes(self.simulate(data[inside])["collision"].to_numpy(), int((~inside).sum()))
-        message = disagreement(est.widest_ci, emp, "the density-based answer's widest")
-        if message is not None:
-            warnings.warn(message, RiskWarning, stacklevel=2)
-        return replace(est, empirical=emp, warnings=est.warnings + ((message,) if message else ()))
-
-    def _estimate(
-        self,
-        density: Density,
-        method: str = "auto",
-        n_mc: int = 10_000,
-        n_critical: int = 200,
-        n_is: int = 10_000,
-        seed: int | np.random.Generator | None = 0,
-        *,
-        options: Adaptive | None = None,
-        rel_error: float | None = None,
-        max_simulations: int | None = None,
-        n_bootstrap: int = 0,
-        data: np.ndarray | None = None,
-        refit: Callable[[np.ndarray], Density] | None = None,
-    ) -> RiskEstimate:
         if method not in METHODS:
             raise ValueError(f"unknown method {method!r}; choose one of {', '.join(METHODS)}")
         budget = ImportanceSampling(n_mc, n_critical, n_is)
@@ -679,8 +651,9 @@ class Assessor:
         stages: list[dict] = [{"stage": "mc", "runs": budget.n_mc, "tries": tries_mc, "collisions": crude.n_hits}]
         if method == "auto":
             if n_plan <= min(self.crude_limit, cap - budget.n_mc):
-                return self._crude_answer(density, budget, n_plan, target, cap, rng, X_mc, tries_mc, out_mc, crude,
-                                          stages, seed_value, n_bootstrap, data, refit)
+                answer = self._crude_answer(density, budget, n_plan, target, cap, rng, X_mc, tries_mc, out_mc,
+                                            crude, stages, seed_value, n_bootstrap, data, refit)
+                return self._with_empirical(answer, data) if empirical else answer
 
         log_p_mc = self._log_prob(density, X_mc, "density at the crude-MC runs")
         log_zp = math.log(budget.n_mc / tries_mc)
@@ -775,7 +748,7 @@ class Assessor:
         runs_df["critical"] = runs_df["critical"].fillna(False).astype(bool)
         runs_df["final"] = runs_df["stage"] == "is"
         n_is_all = int((runs_df["stage"] != "mc").sum())
-        return RiskEstimate(
+        answer = RiskEstimate(
             probability=float(probability), std_error=float(se), ci=(float(ci[0]), float(ci[1])), method=method,
             n_mc=budget.n_mc, n_critical=budget.n_critical, n_is=n_is_all, n_simulations=len(runs_df),
             tries_mc=tries_mc, tries_is=tries_is, collisions_mc=crude.n_hits, collisions_is=est.n_hits,
@@ -784,6 +757,18 @@ class Assessor:
             importance_density=q, estimator="importance sampling", n_final=n_is_final, rel_error=target,
             target_met=target_met, collisions_final=est.n_hits, scenario=self.scenario, driver=self.driver,
         )
+        return self._with_empirical(answer, data) if empirical else answer
+
+    def _with_empirical(self, est: RiskEstimate, data: np.ndarray) -> RiskEstimate:
+        """est with the data points simulated themselves (those in the valid set), and a warning where that
+        interval and the answer's widest do not overlap."""
+        data = np.asarray(data, dtype=float)
+        inside = np.asarray(self.valid(data), dtype=bool)
+        emp = Empirical.from_outcomes(self.simulate(data[inside])["collision"].to_numpy(), int((~inside).sum()))
+        message = disagreement(est.widest_ci, emp, "the density-based answer's widest")
+        if message is not None:
+            warnings.warn(message, RiskWarning, stacklevel=3)
+        return replace(est, empirical=emp, warnings=est.warnings + ((message,) if message else ()))
 
     def _crude_answer(self, density, budget, n_plan, target, cap, rng, X_mc, tries_mc, out_mc, crude, stages,
                       seed_value, n_bootstrap, data, refit) -> RiskEstimate:

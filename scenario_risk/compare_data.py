@@ -127,7 +127,8 @@ def smoothed_comparison(X: np.ndarray, scenario: str = "cut-in",
         })
     table = pd.DataFrame(rows, columns=list(TABLE_COLUMNS))
     return Comparison(scenario=scenario, reference=reference, drivers=drivers, table=table,
-                      n_shared=int(est[reference].n_data), n_simulations=int(sum(e.n_simulations for e in est.values())),
+                      n_shared=int(est[reference].n_data),
+                      n_simulations=int(sum(e.n_simulations for e in est.values())),
                       seed=seed, rel_error=rel_error, estimates={},
                       how=(f"{', '.join(drivers)} each on the same {est[reference].n_data} data points and, from seed "
                            f"{seed}, the same neighbour draws (smoothed data, extrapolated to zero bandwidth; "

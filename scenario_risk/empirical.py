@@ -11,7 +11,6 @@ check every density-based answer is shown beside (`disagreement`).
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -72,29 +71,3 @@ def disagreement(ci: tuple[float, float], empirical: Empirical, what: str = "the
                 f"({empirical.collisions} of {empirical.n} data points collide): the density-based answer and "
                 "the data disagree")
     return None
-
-
-def paired_ratio(collided: np.ndarray, collided_ref: np.ndarray) -> dict:
-    """Empirical ratio k / k_ref of two drivers on the same data points, with an approximate 95 % interval.
-
-    Paired outcomes: a both collide, b only the driver, c only the reference; r = (a + b) / (a + c), and the
-    log-ratio's variance (b + c) / ((a + b)(a + c)) (the delta method for paired proportions; with 0.5 added to
-    every cell when a count is 0). None bounds where the reference never collides."""
-    x = np.asarray(collided, dtype=bool).ravel()
-    y = np.asarray(collided_ref, dtype=bool).ravel()
-    if x.shape != y.shape:
-        raise ValueError("paired outcomes need the same data points for both drivers")
-    a, b, c = int(np.sum(x & y)), int(np.sum(x & ~y)), int(np.sum(~x & y))
-    k, k_ref = a + b, a + c
-    out = {"collisions": k, "collisions_reference": k_ref, "n": int(x.size), "both": a, "only_driver": b,
-           "only_reference": c, "ratio": None, "ci_low": None, "ci_high": None}
-    if k_ref == 0:
-        return out
-    out["ratio"] = k / k_ref
-    aa, bb, cc = (a, b, c) if min(a + b, b + c) > 0 else (a + 0.5, b + 0.5, c + 0.5)
-    r = (aa + bb) / (aa + cc)
-    se = math.sqrt((bb + cc) / ((aa + bb) * (aa + cc)))
-    out["ci_low"], out["ci_high"] = r * math.exp(-sampling.Z95 * se), r * math.exp(sampling.Z95 * se)
-    if k == 0:
-        out["ci_low"] = 0.0
-    return out

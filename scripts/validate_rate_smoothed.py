@@ -70,7 +70,8 @@ def main(argv: list[str] | None = None) -> int:
         with np.errstate(divide="ignore", invalid="ignore"):
             half = np.median((hi - lo) / 2 / e)
         print(f"{hours:5g}  {args.seed_start}-{args.seed_start + args.seeds - 1}  {100 * cover:6.1f} %  "
-              f"{np.median(e / truth):22.3f}  +-{100 * half:.0f} %   (median k {np.median([r['k'] for r in rows]):.0f}; "
+              f"{np.median(e / truth):22.3f}  +-{100 * half:.0f} %   "
+              f"(median k {np.median([r['k'] for r in rows]):.0f}; "
               f"{time.perf_counter() - t0:.0f} s)  | {100 * cover_p:.1f} % | {100 * cover_prop:.1f} %, "
               f"+-{100 * half_prop:.0f} %", flush=True)
     return 0

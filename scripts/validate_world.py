@@ -15,7 +15,8 @@ relative RMSE, median log-width of the interval (natural log of high / low). Dat
 seed [s, 1]; the settings of the smoothed estimator were chosen on seeds 0-59 and 1000-1039; seeds 2000-2099 and
 3000-3099 reported earlier versions (docs/benchmarks); the current table is on seeds 4000-4099.
 
-    python scripts/validate_world.py --sets 100 --seed-start 4000 --kde-sets 10 --out docs/benchmarks/validate_world_2916.csv
+    python scripts/validate_world.py --sets 100 --seed-start 4000 --kde-sets 10 \
+        --out docs/benchmarks/validate_world_2916.csv
     python scripts/validate_world.py --rows cut-in:fsm,lead-braking:reg157 --n-data 300 --sets 100 ...
     python scripts/validate_world.py --summarise FILE.csv [FILE.csv ...]
 """
@@ -116,7 +117,8 @@ def markdown(table: pd.DataFrame) -> str:
     """Per (source, driver, n): coverage, median P / true P, relative RMSE and median log-width of the smoothed
     answer beside the empirical one's (and the plain KDE's where it ran), and the RMSE ratio empirical / smoothed."""
     head = ("| source | driver | n | n x P | sets | smoothed: coverage, P/true, rel. RMSE, log-width | empirical: "
-            "coverage, P/true, rel. RMSE, log-width | RMSE empirical / smoothed | plain KDE, NF: sets, coverage, P/true |")
+            "coverage, P/true, rel. RMSE, log-width | RMSE empirical / smoothed | "
+            "plain KDE, NF: sets, coverage, P/true |")
     lines = [head, "|---|---|---:|---:|---:|---|---|---:|---|"]
     for (src, drv, n), g in table.groupby(["scenario", "driver", "n"], sort=False):
         r = g.set_index("estimator")

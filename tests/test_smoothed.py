@@ -11,7 +11,7 @@ import pytest
 from scipy import stats
 
 from scenario_risk import sampling
-from scenario_risk.empirical import Empirical, disagreement, paired_ratio
+from scenario_risk.empirical import Empirical, disagreement
 from scenario_risk.smoothed import (effective_binomial_interval, extrapolation_weights, smoothed_estimate,
                                     smoothing_coordinates)
 
@@ -139,7 +139,7 @@ def test_built_in_rollout_per_point_oracle_on_the_cut_in():
     assert e.empirical.collisions == int(envs.rollout(X)["collision"].sum())
 
 
-def test_empirical_interval_disagreement_and_paired_ratio():
+def test_empirical_interval_and_disagreement():
     e = Empirical(3, 1000)
     assert e.probability == 0.003 and e.ci == sampling.clopper_pearson(3, 1000)
     assert disagreement((0.0005, 0.002), e) is None
@@ -147,12 +147,6 @@ def test_empirical_interval_disagreement_and_paired_ratio():
     assert msg is not None and "above" in msg and "3 of 1000" in msg
     with pytest.raises(ValueError):
         Empirical(5, 3)
-    x = np.array([1, 1, 0, 0, 1, 0] * 50, dtype=bool)
-    y = np.array([1, 0, 1, 1, 1, 0] * 50, dtype=bool)
-    r = paired_ratio(x, y)
-    assert (r["both"], r["only_driver"], r["only_reference"]) == (100, 50, 100) and r["ratio"] == 150 / 200
-    assert r["ci_low"] < 0.75 < r["ci_high"]
-    assert paired_ratio(x, np.zeros_like(x))["ratio"] is None
 
 
 def test_one_wild_event_moves_the_answer_by_less_than_its_interval():

@@ -65,9 +65,9 @@ def register(subparsers) -> None:
                    help="skip the empirical estimate (the data points simulated themselves: n more runs, printed "
                         "beside the answer by default)")
     p.add_argument("--method", choices=("auto", "adaptive", "paper"), default=None,
-                   help="kde and nf only; auto (default): crude Monte Carlo where it affords the precision target (exact interval), "
-                        "else adaptive; adaptive: staged, defensive importance sampling; paper: the study's "
-                        "one-stage procedure")
+                   help="kde and nf only; auto (default): crude Monte Carlo where it affords the precision target "
+                        "(exact interval), else adaptive; adaptive: staged, defensive importance sampling; paper: "
+                        "the study's one-stage procedure")
     p.add_argument("--rel-error", type=_fraction, default=None, metavar="R",
                    help="keep simulating until the 95 %% half-width is at most R x P (kde and nf: default 0.05 for "
                         "auto; adaptive and paper: their fixed budget unless given; smoothed: the simulation's share "
@@ -75,14 +75,17 @@ def register(subparsers) -> None:
     p.add_argument("--max-simulations", type=whole_number(1), default=None, metavar="N",
                    help="cap on all simulations (default 1e7); the output says when it stopped the run first")
     p.add_argument("--wide-kernel", choices=("gaussian", "student"), default=None,
-                   help="kde and nf only; adaptive: kernels of the wide defensive component (default gaussian); student (t, 3 "
-                        "degrees of freedom) suits exposure densities with power-law tails, not a KDE's")
-    p.add_argument("--n-mc", type=whole_number(1), default=None, help="kde and nf only: crude Monte Carlo runs (default 10000)")
+                   help="kde and nf only; adaptive: kernels of the wide defensive component (default gaussian); "
+                        "student (t, 3 degrees of freedom) suits exposure densities with power-law tails, not a KDE's")
+    p.add_argument("--n-mc", type=whole_number(1), default=None,
+                   help="kde and nf only: crude Monte Carlo runs (default 10000)")
     p.add_argument("--n-critical", type=whole_number(1), default=None,
                    help="kde and nf only: critical runs for the IS density (default 200)")
-    p.add_argument("--n-is", type=whole_number(1), default=None, help="kde and nf only: importance-sampling runs (default 10000)")
+    p.add_argument("--n-is", type=whole_number(1), default=None,
+                   help="kde and nf only: importance-sampling runs (default 10000)")
     p.add_argument("--bootstrap", type=whole_number(0), default=None, metavar="B",
-                   help="kde and nf only: refit the density on B bootstrap resamples of the data and re-weight the same runs: the "
+                   help="kde and nf only: refit the density on B bootstrap resamples of the data and re-weight the "
+                        "same runs: the "
                         f"data uncertainty, shown beside the simulation's with a combined interval (default "
                         f"{DEFAULT_BOOTSTRAP['kde']} for kde, with its bandwidth kept, {DEFAULT_BOOTSTRAP['nf']} for "
                         "nf; 0: off)")
@@ -228,11 +231,7 @@ def run(args: argparse.Namespace) -> int:
     })
     if fixed is not None:  # the FSM in the cut-in, through its own simulator at the fixed lateral speed
         summary["scenario"], summary["driver"] = "cut-in", "fsm"
-    summary["policy"] = args.policy or summary["driver"]  # the system under test
-    if args.data is None and policy is None:  # the bundled set's world knows the driver's true P
-        true = _true_probability(args.scenario, summary["driver"])
-        if true is not None:
-            summary["true_probability"], summary["true_std_error"] = true
+    _name_the_system_and_its_truth(summary, args, policy)
     if args.out is not None:
         summary["files"] = {k: str(args.out / f) for k, f in
                             (("runs", RUNS_FILE), ("summary", SUMMARY_FILE), ("plot", PLOT_FILE))}
@@ -294,11 +293,7 @@ def _run_smoothed(args, X, policy, fixed, progress, say, t_start) -> int:
         "estimate_seconds": round(t_est, 3), "lateral_speed": args.lateral_speed, "warnings": warn,
         "per": f"scenario (one {args.scenario} event of the world behind the data)",
     })
-    summary["policy"] = args.policy or summary["driver"]
-    if args.data is None and policy is None:
-        true = _true_probability(args.scenario, summary["driver"])
-        if true is not None:
-            summary["true_probability"], summary["true_std_error"] = true
+    _name_the_system_and_its_truth(summary, args, policy)
     if args.out is not None:
         summary["files"] = {"summary": str(args.out / SUMMARY_FILE), "plot": str(args.out / PLOT_FILE)}
         _write_smoothed(args.out, est, summary)
@@ -358,6 +353,16 @@ def _write_smoothed(out: Path, est, summary: dict) -> None:
         fig.savefig(tmp / PLOT_FILE, dpi=110)
         (tmp / SUMMARY_FILE).write_text(json.dumps(summary, indent=2, allow_nan=False, default=_json_default) + "\n",
                                         encoding="utf-8")
+
+
+def _name_the_system_and_its_truth(summary: dict, args, policy) -> None:
+    """summary["policy"]: the system under test; on the bundled data of a built-in driver, the true P of the world
+    behind it (true_probability, true_std_error), where it is stored."""
+    summary["policy"] = args.policy or summary["driver"]
+    if args.data is None and policy is None:
+        true = _true_probability(args.scenario, summary["driver"])
+        if true is not None:
+            summary["true_probability"], summary["true_std_error"] = true
 
 
 def _true_probability(scenario: str, driver: str) -> tuple[float, float] | None:

@@ -361,7 +361,8 @@ def world_table(table: pd.DataFrame) -> str | None:
         return None
     top = t["fraction"].max()
     lines = ["| estimator | units | median P / true P | covers the true P | median log-width | at "
-             f"{_pct(top)} of the data: median P / true P | covers | median log-width |", "|---|---:|---:|---:|---:|---:|---:|---:|"]
+             f"{_pct(top)} of the data: median P / true P | covers | median log-width |",
+             "|---|---:|---:|---:|---:|---:|---:|---:|"]
 
     def cells(g: pd.DataFrame) -> str:
         r = g["probability"] / g["true_probability"]
