@@ -322,6 +322,8 @@ def test_no_empirical_skips_it_and_density_options_need_a_density(table, capsys)
     for flag in (["--method", "paper"], ["--n-is", "500"], ["--bootstrap", "3"], ["--max-simulations", "100"]):
         rc, out, err = run_cli(["--data", str(table), "--quiet", *flag], capsys)
         assert rc == 2 and len(err.strip().splitlines()) == 1 and flag[0] in err and "Traceback" not in err
+    rc, out, err = run_cli(["--data", str(table), "--quiet", "--max-simulations", "100"], capsys)
+    assert rc == 2 and "below one pass of the smoothed estimator" in err and "--n-mc" not in err
 
 
 def test_default_with_the_fsm_as_a_policy_equals_the_fused_driver_exactly(table, capsys):

@@ -165,7 +165,7 @@ def run(args: argparse.Namespace) -> int:
         ImportanceSampling(args.n_mc, args.n_critical, args.n_is)
     except ValueError as exc:
         raise InputError(str(exc).replace("n_critical", "--n-critical").replace("n_mc", "--n-mc")) from None
-    if args.max_simulations is not None and args.max_simulations < args.n_mc:
+    if args.density != "smoothed" and args.max_simulations is not None and args.max_simulations < args.n_mc:
         raise InputError(f"--max-simulations {args.max_simulations} is below the crude Monte Carlo stage "
                          f"(--n-mc {args.n_mc})")
     if (args.max_simulations is not None and args.method != "auto"
