@@ -154,3 +154,14 @@ def test_simulate_names_the_scenarios_parameter_in_errors():
     proc = subprocess.run([sys.executable, "-m", "scenario_risk", "simulate", "25", "12", "x", "25", "--scenario",
                            "lead-braking"], capture_output=True, text=True)
     assert proc.returncode == 2 and "deceleration" in proc.stderr and len(proc.stderr.strip().splitlines()) == 1
+
+
+@pytest.mark.parametrize("scenario, values", [("cut-in", ["30", "20", "0.8"]), ("lead-braking", ["25", "12"]),
+                                              ("cut-out", ["25", "15", "1", "20", "3"]), ("cut-in", [])])
+def test_the_wrong_count_of_numbers_names_the_ones_expected(scenario, values):
+    from envs.scenarios import get_scenario
+
+    line = _one_line_exit_2(["simulate", *values, "--scenario", scenario])
+    spec = get_scenario(scenario)
+    expected = ", ".join(f"{n} [{u}]" for n, u in zip(spec.param_names, spec.units))
+    assert line.endswith(f"simulate needs 4 numbers for {scenario}: {expected}; got {len(values)}"), line

@@ -7,6 +7,7 @@ import json
 
 from envs.drivers import DRIVERS
 from envs.scenarios import SCENARIOS, get_scenario
+from scenario_risk.errors import InputError
 
 
 def _parameter_help() -> str:
@@ -17,7 +18,8 @@ def _parameter_help() -> str:
 def register(subparsers) -> None:
     p = subparsers.add_parser("simulate", help="simulate one run of a scenario (the cut-in with the FSM by default) "
                                                "and print its outcome")
-    p.add_argument("params", nargs=4, metavar="X",
+    # nargs="*": the count is checked in run, whose error names the scenario's parameters (argparse's names only X)
+    p.add_argument("params", nargs="*", metavar="X",
                    help=f"the scenario's four parameters in order, SI units ({_parameter_help()})")
     p.add_argument("--scenario", choices=tuple(SCENARIOS), default="cut-in", help="the scenario (default cut-in)")
     p.add_argument("--driver", choices=DRIVERS, default="fsm", help="the ego's driver model (default fsm)")
@@ -27,13 +29,17 @@ def register(subparsers) -> None:
     p.set_defaults(func=run)
 
 
-def _numbers(texts: list[str], names: tuple[str, ...], units: tuple[str, ...]) -> list[float]:
+def _numbers(texts: list[str], names: tuple[str, ...], units: tuple[str, ...], scenario: str = "cut-in") -> list[float]:
+    """The parameters as floats; InputError naming the count expected (the parameters and units) or the bad one."""
+    if len(texts) != len(names):
+        expected = ", ".join(f"{n} [{u}]" for n, u in zip(names, units))
+        raise InputError(f"simulate needs {len(names)} numbers for {scenario}: {expected}; got {len(texts)}")
     out = []
     for text, name, unit in zip(texts, names, units):
         try:
             out.append(float(text))
         except ValueError:
-            raise ValueError(f"{name}: expected a number [{unit}], got {text!r}") from None
+            raise InputError(f"{name}: expected a number [{unit}], got {text!r}") from None
     return out
 
 
@@ -41,7 +47,7 @@ def run(args: argparse.Namespace) -> int:
     import envs
 
     spec = get_scenario(args.scenario)
-    params = _numbers(args.params, spec.param_names, spec.units)
+    params = _numbers(args.params, spec.param_names, spec.units, spec.name)
     X = spec.validate(params)
     if args.animation:
         from envs.animation import check_animation_path
