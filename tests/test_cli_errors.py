@@ -127,3 +127,22 @@ def test_ctrl_c_while_the_parser_is_built_is_one_line(monkeypatch, capsys):
     assert cli.main(["assess"]) == 130
     err = capsys.readouterr().err
     assert err.strip().splitlines() == ["scenario-risk: interrupted"]
+
+
+@pytest.mark.parametrize("scenario", ["lead-braking", "cut-out"])
+def test_another_scenarios_table_names_the_columns_needed_and_those_found(tmp_path, scenario):
+    import pandas as pd
+
+    from envs.scenarios import get_scenario
+    from scenario_risk.data import bundled
+
+    path = tmp_path / "cutins.csv"
+    table = bundled().head(20)
+    table.assign(id=range(20)).to_csv(path, index=False)
+    rc, lines = run(["assess", "--scenario", scenario, "--data", str(path), "--quiet"])
+    assert rc == 2 and len(lines) == 1, lines
+    needs = ", ".join(get_scenario(scenario).param_names)
+    assert f"{scenario} needs the columns {needs} and the file has {', '.join(table.columns)}, id;" in lines[0]
+    assert lines[0].endswith("pass --scenario cut-in (in Python: scenario='cut-in')"), lines
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["cutins.csv"]
+    assert list(pd.read_csv(path).columns) == [*table.columns, "id"]

@@ -152,7 +152,9 @@ def load(path: str | os.PathLike, *, valid_set: bool | None = None, scenario: st
         if other is not None:
             raise InputError(
                 f"{path} has the columns of the {other} scenario ({', '.join(SCENARIOS[other].param_names)}), not "
-                f"of the {scenario} scenario ({', '.join(names)}); pass --scenario {other} (scenario='{other}')"
+                f"of the {scenario} scenario: {scenario} needs the columns {', '.join(names)} and the file has "
+                f"{', '.join(df.columns)}; to use it as {other} data pass --scenario {other} (in Python: "
+                f"scenario='{other}')"
             )
         absent = [p for p in names if p not in df.columns]
         optional = [p for p in absent if p in optional_params]
