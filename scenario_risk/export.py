@@ -29,6 +29,7 @@ import pandas as pd
 from envs.params import PARAM_NAMES
 from envs.physics import DT_S, HORIZON_STEPS, LANE_WIDTH_M, LENGTH_M, WIDTH_M
 from scenario_risk import sampling
+from scenario_risk.data.writing import check_output_folder as writable_folder
 from scenario_risk.errors import InputError
 
 FORMATS = ("openscenario",)
@@ -219,13 +220,9 @@ def export_openscenario(runs: pd.DataFrame, out: str | os.PathLike, top: int | N
 
 def check_output_folder(out: Path) -> None:
     """InputError unless out is a folder that can be created or written into (checked before any work)."""
-    if out.exists() and not out.is_dir():
-        raise InputError(f"--out {out}: exists and is not a folder")
-    if out.exists() and any(out.glob("case_*.xosc")):
+    writable_folder(out)
+    if any(out.glob("case_*.xosc")):
         raise InputError(f"--out {out}: already holds exported cases; choose an empty or new folder")
-    parent = out if out.exists() else next((a for a in out.absolute().parents if a.exists()), None)
-    if parent is None or not parent.is_dir() or not os.access(parent, os.W_OK | os.X_OK):
-        raise InputError(f"--out {out}: cannot write there (no permission, or {parent} is not a folder)")
 
 
 def _publish(tmp: Path, out: Path, names: Sequence[str]) -> None:

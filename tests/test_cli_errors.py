@@ -146,3 +146,48 @@ def test_another_scenarios_table_names_the_columns_needed_and_those_found(tmp_pa
     assert lines[0].endswith("pass --scenario cut-in (in Python: scenario='cut-in')"), lines
     assert sorted(p.name for p in tmp_path.iterdir()) == ["cutins.csv"]
     assert list(pd.read_csv(path).columns) == [*table.columns, "id"]
+
+
+def test_assess_out_under_a_file_or_unwritable_says_why_and_writes_nothing(tmp_path, monkeypatch):
+    (tmp_path / "afile").write_text("x")
+    rc, lines = run(["assess", "--quiet", "--out", str(tmp_path / "afile" / "sub")])
+    assert rc == 2 and lines == [f"scenario-risk assess: error: cannot write {tmp_path / 'afile' / 'sub'}: "
+                                 f"{tmp_path / 'afile'} is a file, not a folder"], lines
+    # a folder the OS says this process may not write in (root writes anywhere, so ask os.access)
+    from scenario_risk.data import writing
+
+    real = os.access
+    monkeypatch.setattr(writing.os, "access", lambda p, m: False if Path(p) == tmp_path else real(p, m))
+    for out, where in ((tmp_path, ""), (tmp_path / "new" / "dir", f" (in {tmp_path})")):
+        for command in (["assess"], ["compare", "--scenario", "cut-in", "--drivers", "fsm,cc_human"]):
+            rc, lines = run([*command, "--quiet", "--out", str(out)])
+            assert rc == 2 and lines == [f"scenario-risk {command[0]}: error: cannot write {out}: permission "
+                                         f"denied{where}"], lines
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["afile"]
+
+
+def test_assess_out_the_os_refuses_at_the_end_is_one_line_and_leaves_nothing(tmp_path, monkeypatch):
+    """The check before the work passed, yet the OS refuses (a read-only mount, a folder made read-only meanwhile)."""
+    import tempfile
+
+    def refused(*args, **kwargs):
+        raise PermissionError(13, "Permission denied", str(tmp_path / ".out.x.tmp"))
+
+    monkeypatch.setattr(tempfile, "mkdtemp", refused)
+    rc, lines = run(["assess", "--quiet", "--density", "kde", "--n-mc", "2000", "--n-is", "2000", "--bootstrap", "0",
+                     "--no-empirical", "--out", str(tmp_path / "out")])
+    assert rc == 2 and lines == [f"scenario-risk assess: error: cannot write {tmp_path / 'out'}: permission denied"]
+    assert list(tmp_path.iterdir()) == []
+
+
+@pytest.mark.skipif(os.geteuid() == 0, reason="root writes into read-only folders; os.access is patched above")
+def test_assess_out_in_a_read_only_folder_is_refused(tmp_path):
+    folder = tmp_path / "ro"
+    folder.mkdir()
+    folder.chmod(0o555)
+    try:
+        rc, lines = run(["assess", "--quiet", "--out", str(folder / "x")])
+        assert rc == 2 and lines == [f"scenario-risk assess: error: cannot write {folder / 'x'}: permission denied "
+                                     f"(in {folder})"] and list(folder.iterdir()) == []
+    finally:
+        folder.chmod(0o755)

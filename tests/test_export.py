@@ -162,7 +162,7 @@ def test_bad_input_is_one_line_exit_2_and_writes_nothing(runs_file, tmp_path):
         (["--from", str(runs_file), "--top", "0", "--out", str(out)], "whole number >= 1"),
         (["--from", str(runs_file), "--top", "-3", "--out", str(out)], "whole number >= 1"),
         (["--from", str(runs_file), "--out", str(tmp_path / "afile")], "exists and is not a folder"),
-        (["--from", str(runs_file), "--out", str(tmp_path / "afile" / "sub")], "cannot write there"),
+        (["--from", str(runs_file), "--out", str(tmp_path / "afile" / "sub")], "is a file, not a folder"),
         (["--from", str(runs_file), "--format", "carla", "--out", str(out)], "invalid choice"),
     ]
     for k, (argv, needle) in enumerate(cases):

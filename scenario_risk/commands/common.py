@@ -83,16 +83,11 @@ def driver_list(text: str) -> tuple[str, ...]:
 
 
 def check_out(out: Path | None) -> None:
-    """Refuse an output folder that cannot be written before any work (InputError naming it)."""
-    import os
+    """Refuse an output folder that cannot be written before any work (InputError: `cannot write OUT: why`)."""
+    from scenario_risk.data.writing import check_output_folder
 
-    if out is None:
-        return
-    if out.exists() and not out.is_dir():
-        raise InputError(f"--out {out}: exists and is not a folder")
-    parent = out if out.exists() else next((a for a in out.absolute().parents if a.exists()), None)
-    if parent is None or not os.access(parent, os.W_OK):
-        raise InputError(f"--out {out}: cannot write there")
+    if out is not None:
+        check_output_folder(out)
 
 
 def positive_speed(text: str) -> float:
@@ -131,9 +126,12 @@ def output_folder(out: Path, names: Sequence[str]) -> Iterator[Path]:
     """Build a command's result files in a temporary folder beside `out` (the yielded path), then move them in:
     the whole folder where out does not exist yet, else the files `names` one by one, the last marking a complete
     set. Nothing half-written is left, whatever fails."""
-    out = Path(out).absolute()
-    out.parent.mkdir(parents=True, exist_ok=True)
-    tmp = Path(tempfile.mkdtemp(prefix=f".{out.name}.", suffix=".tmp", dir=out.parent))
+    given, out = out, Path(out).absolute()
+    try:  # checked before the work (check_out); still, the OS has the last word
+        out.parent.mkdir(parents=True, exist_ok=True)
+        tmp = Path(tempfile.mkdtemp(prefix=f".{out.name}.", suffix=".tmp", dir=out.parent))
+    except OSError as exc:
+        raise InputError(f"cannot write {given}: {(exc.strerror or type(exc).__name__).lower()}") from None
     try:
         yield tmp
         umask = os.umask(0)

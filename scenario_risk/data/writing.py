@@ -35,6 +35,25 @@ def check_output_file(path: str | os.PathLike, what: str = "output") -> Path:
     return target
 
 
+def check_output_folder(out: str | os.PathLike, option: str = "--out") -> Path:
+    """Refuse, before any work, a result folder that cannot be made or written into: InputError naming it and why.
+
+    out may exist (a folder) or not yet (its nearest existing parent must be a folder this process may write in;
+    os.access, which also holds for root). The message reads `cannot write OUT: permission denied`, or names the
+    file that stands where a folder is needed.
+    """
+    out = Path(out)
+    if out.exists() and not out.is_dir():
+        raise InputError(f"{option} {out}: exists and is not a folder")
+    parent = next(a for a in [out.absolute(), *out.absolute().parents] if a.exists())
+    if not parent.is_dir():
+        raise InputError(f"cannot write {out}: {parent} is a file, not a folder")
+    if not os.access(parent, os.W_OK | os.X_OK):
+        where = "" if parent == out.absolute() else f" (in {parent})"
+        raise InputError(f"cannot write {out}: permission denied{where}")
+    return out
+
+
 def normal_permissions(path: str | os.PathLike) -> None:
     """Give a file made by mkstemp (mode 0600) the mode an ordinary new file gets: 0666 minus the umask."""
     umask = os.umask(0)
