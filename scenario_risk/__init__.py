@@ -18,7 +18,7 @@ _EXPORTS = {
     "RiskEstimate": "scenario_risk.assessor",
 }
 
-__all__ = sorted(_EXPORTS)
+__all__ = ["Assessor", "KDE", "NormalizingFlow", "RiskEstimate"]  # = sorted(_EXPORTS), a test
 
 
 def __getattr__(name: str):

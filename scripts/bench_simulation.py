@@ -125,8 +125,8 @@ def r157_table(n: int, n_single: int, seed: int, repeat: int = 3) -> None:
         for driver in DRIVERS:
             envs.rollout(X[:10], scenario=scenario, controller=driver)  # warm-up: the compiled kernel loaded
             single_env_rate(scenario, driver, X[:2])  # warm-up of the single env
-            rate_r, fast = timed(lambda X: envs.rollout(X, scenario=scenario, controller=driver), X, repeat=repeat)
-            rate_s, single = timed(lambda X: single_env_rate(scenario, driver, X)[1], X[:n_single], repeat=repeat)
+            rate_r, fast = timed(lambda X, s=scenario, d=driver: envs.rollout(X, scenario=s, controller=d), X, repeat=repeat)
+            rate_s, single = timed(lambda X, s=scenario, d=driver: single_env_rate(s, d, X)[1], X[:n_single], repeat=repeat)
             same = all(np.array_equal(fast[k][:n_single], single[k]) for k in single)
             cpu_us = cpu_per_run_us(scenario, driver, X[:50_000])
             steps, full = run_lengths(scenario, driver, X[:2000])

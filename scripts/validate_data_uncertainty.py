@@ -13,7 +13,6 @@ estimate over the truth.
 from __future__ import annotations
 
 import argparse
-import math
 import sys
 import time
 import warnings

@@ -123,7 +123,7 @@ def markdown(table: pd.DataFrame) -> str:
     for (src, drv, n), g in table.groupby(["scenario", "driver", "n"], sort=False):
         r = g.set_index("estimator")
 
-        def cells(e: str) -> str:
+        def cells(e: str, r=r) -> str:
             x = r.loc[e]
             return (f"{x['coverage %']:.0f} %, {x['median P/true']:.2f}, {x['rel. RMSE']:.3f}, "
                     f"{x['median log-width']:.2f}")

@@ -97,7 +97,7 @@ def test_unknown_driver_or_missing_record():
     with pytest.raises(ValueError, match="default world"):
         import dataclasses
 
-        dataclasses.replace(world("cut-out"), model="other").true_probability
+        _ = dataclasses.replace(world("cut-out"), model="other").true_probability
 
 
 @pytest.mark.parametrize("written,asked", [(a, b) for a in WORLD_MODULES for b in WORLD_MODULES if a != b])

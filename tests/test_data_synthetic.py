@@ -164,7 +164,7 @@ def test_metadata_matches_the_bundled_file_and_holds_the_true_risk():
           f"P = {WORLD.true_probability:.4e} +- {WORLD.true_std_error:.1e}")  # fmt: skip
     assert 9.5 < WORLD.entropy < 11.5
     with pytest.raises(ValueError, match="default"):
-        SyntheticWorld(truck_weight=0.5).true_probability
+        _ = SyntheticWorld(truck_weight=0.5).true_probability
 
 
 def test_true_risk_command_small_run_agrees_with_stored_value(tmp_path):

@@ -27,7 +27,7 @@ def test_per_point_values_equal_a_plain_loop_over_points_and_draws():
     rng = np.random.default_rng(3)
     X = np.exp(rng.normal(0.5, 0.6, size=(40, 2)))
     est = smoothed_estimate(threshold_sim, X, draws=8, rel_error=None, seed=11)
-    U, s, _ = np.log(X), None, None
+    U = np.log(X)
     _, scale, log_cols = smoothing_coordinates(X)
     assert log_cols.all()
     Z = np.random.default_rng(11).standard_normal((40, 8, 2))

@@ -26,7 +26,7 @@ from envs.kernel import (  # noqa: F401  (the state row and the batch steps of t
     rollout_batch as fsm_rollout_batch,
     step_batch,
 )
-from envs.observation import OBS_DIM
+from envs.observation import OBS_DIM  # noqa: F401 (envs.vector reads it)
 from envs.physics import LENGTH_M, WIDTH_M, current_lateral_speed
 from envs.params import PARAM_NAMES, PARAM_UNITS, is_valid, validate
 from envs.cut_in import RANDOM_PARAMS_HIGH as RANDOM_HIGH, RANDOM_PARAMS_LOW as RANDOM_LOW

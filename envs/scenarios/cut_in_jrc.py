@@ -40,7 +40,7 @@ from envs.physics import (
     outcome_is_settled,
     time_to_collision,
 )
-from envs.scenarios.common import OBS_DIM, valid_rows, validate_params, write_perceived
+from envs.scenarios.common import OBS_DIM, valid_rows, validate_params, write_perceived  # noqa: F401 (envs.vector reads it)
 
 NAME = "cut-in-jrc"
 PARAM_NAMES: tuple[str, ...] = ("ego_speed", "cutin_speed", "lateral_speed", "distance")

@@ -18,7 +18,7 @@ from numba import njit, prange
 from envs.drivers import RULE_EVENT, decide, initial_reaction
 from envs.physics import DT_S, HORIZON_STEPS, LANE_WIDTH_M, LENGTH_M, WIDTH_M, advance_ego, boxes_overlap
 from envs.scenarios.common import (
-    OBS_DIM,
+    OBS_DIM,  # noqa: F401 (envs.vector reads it)
     box_ttc,
     valid_rows,
     validate_params,

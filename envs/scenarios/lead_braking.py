@@ -16,7 +16,7 @@ from numba import njit, prange
 
 from envs.drivers import RULE_EVENT, decide, initial_reaction
 from envs.physics import DT_S, HORIZON_STEPS, LENGTH_M, WIDTH_M, advance_ego, boxes_overlap
-from envs.scenarios.common import OBS_DIM, box_ttc, validate_params, valid_rows, write_perceived
+from envs.scenarios.common import OBS_DIM, box_ttc, validate_params, valid_rows, write_perceived  # noqa: F401 (envs.vector reads it)
 
 NAME = "lead-braking"
 PARAM_NAMES: tuple[str, ...] = ("ego_speed", "gap", "deceleration", "speed_drop")

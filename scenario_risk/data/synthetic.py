@@ -167,7 +167,7 @@ class SyntheticWorld(StoredFacts):
         return from_latent(Z)
 
     def entropy_estimate(self, n: int = 1_000_000, rng: np.random.Generator | int | None = 0) -> tuple[float, float]:
-        """Monte Carlo entropy H = -E[log p(X)] [nats] from n exact draws; returns (estimate, standard error)."""
+        """Monte Carlo entropy H = -E log p(X) [nats] from n exact draws; returns (estimate, standard error)."""
         lp = self.log_prob(self.sample(n, rng))
         return float(-lp.mean()), float(lp.std(ddof=1) / math.sqrt(n))
 
