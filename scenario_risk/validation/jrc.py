@@ -1,9 +1,8 @@
 """Agreement of our scenarios and drivers with the JRC reference code (github ec-jrc/JRC-FSM, EUPL-1.2).
 
 The JRC code is not part of this project: the script copies its `utility/` modules from a local git snapshot
-(default: $JRC_FSM, else /work/.mirror/ec-jrc+JRC-FSM/repo where a fetched snapshot lies; --jrc PATH for another
-git dir or checkout) into a temporary folder and imports them from there. For each scenario x driver both define
-it draws random cases over the JRC sweep ranges, runs the JRC model (its vehicles, `movement.control` and the
+(--jrc PATH, a git dir or checkout; default: $JRC_FSM; e.g. `git clone https://github.com/ec-jrc/JRC-FSM`) into a
+temporary folder and imports them from there. For each scenario x driver both define it draws random cases over the JRC sweep ranges, runs the JRC model (its vehicles, `movement.control` and the
 model's check/react/distance functions, driven the way its comparison_*.py loops drive them) beside
 `envs.rollout`, and prints the agreement rate of the collision outcome with every disagreement classified.
 
@@ -36,7 +35,6 @@ import numpy as np
 import envs
 from envs.scenarios import get_scenario
 
-DEFAULT_JRC = "/work/.mirror/ec-jrc+JRC-FSM/repo"
 JRC_FILES = ("global_parameters", "vehicle", "movement", "models", "fuzzy_functs",
              "comparison_cut_in", "comparison_cut_out", "comparison_car_following")
 KMH = 3.6
@@ -283,13 +281,16 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--n", type=int, default=1000, help="random cases per scenario x driver")
     parser.add_argument("--seed", type=int, default=0)
-    parser.add_argument("--jrc", default=os.environ.get("JRC_FSM", DEFAULT_JRC), help="JRC-FSM git dir or checkout")
+    parser.add_argument("--jrc", default=os.environ.get("JRC_FSM", ""),
+                        help="JRC-FSM git dir or checkout (default: $JRC_FSM)")
     parser.add_argument("--scenarios", default=",".join(SCENARIOS))
     parser.add_argument("--drivers", default=",".join(OUR_DRIVERS))
     parser.add_argument("--check-harness", action="store_true")
     args = parser.parse_args()
-    if not Path(args.jrc).exists():
-        print(f"JRC reference code not found at {args.jrc}; pass --jrc PATH", file=sys.stderr)
+    if not args.jrc or not Path(args.jrc).exists():
+        where = f"not found at {args.jrc}" if args.jrc else "not given"
+        print(f"JRC reference code {where}: pass --jrc PATH or set JRC_FSM (a clone of github.com/ec-jrc/JRC-FSM)",
+              file=sys.stderr)
         raise SystemExit(2)
     jrc = JRC(load_jrc(args.jrc))
     if args.check_harness:
