@@ -1,10 +1,11 @@
 """Agreement of our scenarios and drivers with the JRC reference code (github ec-jrc/JRC-FSM, EUPL-1.2).
 
-The JRC code is not part of this project: the script copies its `utility/` modules from a local git snapshot
-(--jrc PATH, a git dir or checkout; default: $JRC_FSM; e.g. `git clone https://github.com/ec-jrc/JRC-FSM`) into a
-temporary folder and imports them from there. For each scenario x driver both define it draws random cases over the JRC sweep ranges, runs the JRC model (its vehicles, `movement.control` and the
-model's check/react/distance functions, driven the way its comparison_*.py loops drive them) beside
-`envs.rollout`, and prints the agreement rate of the collision outcome with every disagreement classified.
+The JRC code is not part of this project: the script copies its `utility/` modules from a local git snapshot (--jrc
+PATH, a git dir or checkout; default: $JRC_FSM; e.g. `git clone https://github.com/ec-jrc/JRC-FSM`) into a temporary
+folder and imports them from there. For each scenario x driver both define it draws random cases over the JRC sweep
+ranges, runs the JRC model (its vehicles, `movement.control` and the model's check/react/distance functions, driven
+the way its comparison_*.py loops drive them) beside `envs.rollout`, and prints the agreement rate of the collision
+outcome with every disagreement classified.
 
     python scripts/compare_jrc.py [--n 1000] [--seed 0] [--jrc PATH] [--check-harness]
 
