@@ -3,7 +3,10 @@
 Each sub-command lives in its own module under `scenario_risk.commands` and provides
 `register(subparsers)`, which adds its parser and sets `func(args) -> int`.
 Bad input (any `ValueError`, argparse errors included) and a file the user named that cannot be read or written
-(`OSError`) end with exit status 2 and one line on stderr, always `scenario-risk <command>: error: <what>`.
+(`OSError`) end with exit status 2 and one line on stderr, always `scenario-risk <command>: error: <what>`; a
+user's policy that fails mid-run (`PolicyError`: it raised, or returned unusable actions) is the same one line with
+exit status 1 (the input was fine, the user's code failed). `--traceback` (the commands that take --policy)
+re-raises instead, with Python's whole traceback.
 """
 
 from __future__ import annotations
@@ -11,6 +14,8 @@ from __future__ import annotations
 import argparse
 import importlib
 import sys
+
+from scenario_risk.errors import PolicyError
 
 # Sub-command modules, in the order `--help` lists them.
 COMMAND_MODULES = ("assess", "compare", "rate", "study", "simulate", "data", "extract_highd", "export")
@@ -75,15 +80,23 @@ def main(argv: list[str] | None = None) -> int:
 
             notify_compile(quiet=getattr(args, "quiet", False))  # once, on a terminal, if the kernels must compile
         return int(args.func(args) or 0)
-    except ValueError as exc:
-        fail(prog, str(exc))
-        return 2
-    except OSError as exc:  # a path the user gave that cannot be read or written (checked early where possible)
-        fail(prog, _os_message(exc))
-        return 2
+    except (PolicyError, ValueError, OSError) as exc:
+        if getattr(args, "traceback", False):
+            raise
+        return _one_line(prog, exc)
     except KeyboardInterrupt:
         print(f"{prog}: interrupted", file=sys.stderr)
         return 130
+
+
+def _one_line(prog: str, exc: BaseException) -> int:
+    """Report an error main catches in the one line; its exit status: 1 for a policy's failure, else 2."""
+    if isinstance(exc, PolicyError):  # raised only where --policy runs, and so --traceback is an option
+        fail(prog, f"{exc} (--traceback shows where)")
+        return 1
+    # an OSError: a path the user gave that cannot be read or written (checked early where possible)
+    fail(prog, _os_message(exc) if isinstance(exc, OSError) else str(exc))
+    return 2
 
 
 if __name__ == "__main__":

@@ -2,7 +2,8 @@
 
 A batched policy has `act(obs) -> actions`: obs (n, 7) float64 (envs.observation.OBS_FIELDS), actions (n, 1) ego
 accelerations [m/s^2] (clipped to [-10, 10] by the env), and optionally `reset(n)` before each batch of n runs.
-The attribute may be such an object, or a class or zero-argument factory that returns one.
+The attribute may be such an object, or a class or zero-argument factory that returns one. The commands run it
+wrapped in a `GuardedPolicy`, so that a failure mid-run is one line naming the policy and the step.
 """
 
 from __future__ import annotations
@@ -13,7 +14,7 @@ import os
 import sys
 from typing import Any
 
-from scenario_risk.errors import InputError
+from scenario_risk.errors import InputError, PolicyError
 
 
 def load_policy(spec: str, *, check: bool = True, scenario: str = "cut-in") -> Any:
@@ -66,7 +67,7 @@ def _import(spec: str, module_name: str):
         raise InputError(f"--policy {spec!r}: importing {module_name} failed: {exc}") from None
     except Exception as exc:  # the user's module raised while being imported
         raise InputError(f"--policy {spec!r}: importing {module_name} failed: "
-                         f"{type(exc).__name__}: {exc}") from None
+                         f"{type(exc).__name__}: {exc}") from exc
     finally:
         sys.path.remove(folder)
 
@@ -84,7 +85,7 @@ def _instantiate(spec: str, target: Any) -> Any:
     try:
         return target()
     except Exception as exc:
-        raise InputError(f"--policy {spec!r}: creating the policy failed: {type(exc).__name__}: {exc}") from None
+        raise InputError(f"--policy {spec!r}: creating the policy failed: {type(exc).__name__}: {exc}") from exc
 
 
 # Two states at which every scenario's check calls a policy: valid, the other vehicle perceived.
@@ -114,7 +115,7 @@ def check_policy(policy: Any, spec: str = "policy", scenario: str = "cut-in") ->
         actions = policy.act(obs)
     except Exception as exc:
         raise InputError(f"--policy {spec!r}: act(obs) failed on observations of shape (2, {k}): "
-                         f"{type(exc).__name__}: {exc}") from None
+                         f"{type(exc).__name__}: {exc}") from exc
     shape = np.shape(actions)
     if shape not in ((2, 1), (2,)):
         raise InputError(f"--policy {spec!r}: act(obs (2, {k})) returned shape {shape}; expected (2, 1) "
@@ -125,3 +126,74 @@ def check_policy(policy: Any, spec: str = "policy", scenario: str = "cut-in") ->
         finite = False
     if not finite:
         raise InputError(f"--policy {spec!r}: act(obs) returned non-finite or non-numeric accelerations")
+
+
+class GuardedPolicy:
+    """A loaded batched policy that, when it fails mid-run, says so in one line: a PolicyError naming the policy
+    (its spec) and the step, with the policy's own exception as the cause (`--traceback` shows it whole).
+
+    The step counts act calls since the latest reset(n) (one per 0.1 s of the runs, from 1). Actions of the wrong
+    shape or not finite are refused the same way. Everything else (never_accelerates, the FSM's early
+    termination, attributes) is the wrapped policy's; the wrapper is picklable when the policy is.
+
+    >>> guarded = GuardedPolicy(load_policy("envs.fsm:FSM"), "envs.fsm:FSM")
+    >>> guarded.never_accelerates, guarded.policy.__class__.__name__
+    (True, 'FSM')
+    """
+
+    def __init__(self, policy: Any, spec: str) -> None:
+        self.policy = policy
+        self.spec = spec
+        self.step = 0
+
+    @property
+    def never_accelerates(self) -> bool:
+        """Whether the wrapped policy never speeds up (the FSM, envs.drivers.Driver): early termination is safe."""
+        from envs.fsm import FSM
+
+        return isinstance(self.policy, FSM) or bool(getattr(self.policy, "never_accelerates", False))
+
+    def reset(self, n: int) -> None:
+        self.step = 0
+        if hasattr(self.policy, "reset"):
+            try:
+                self.policy.reset(n)
+            except Exception as exc:
+                raise PolicyError(f"--policy {self.spec} raised in reset({n}): {_what(exc)}") from exc
+
+    def act(self, obs):
+        import numpy as np
+
+        self.step += 1
+        try:
+            actions = self.policy.act(obs)
+        except Exception as exc:
+            raise PolicyError(f"--policy {self.spec} raised at step {self.step}: {_what(exc)}") from exc
+        n = len(obs)
+        try:
+            values = np.asarray(actions, dtype=np.float64)
+        except (TypeError, ValueError):
+            values = None
+        if values is None or values.shape not in ((n, 1), (n,)):
+            shape = "non-numeric actions" if values is None else f"shape {values.shape}"
+            raise PolicyError(f"--policy {self.spec} returned {shape} at step {self.step}; expected ({n}, 1) "
+                              "accelerations [m/s^2]")
+        if not np.isfinite(values).all():
+            raise PolicyError(f"--policy {self.spec} returned non-finite accelerations at step {self.step}")
+        return actions
+
+    def __getattr__(self, name: str) -> Any:
+        if name == "policy":  # not set yet (unpickling): no recursion
+            raise AttributeError(name)
+        return getattr(self.policy, name)
+
+
+def _what(exc: BaseException) -> str:
+    """An exception in one line: its type and the first line of its message."""
+    text = str(exc).strip().splitlines()
+    return f"{type(exc).__name__}: {text[0]}" if text else type(exc).__name__
+
+
+def guarded_policy(spec: str, *, check: bool = True, scenario: str = "cut-in") -> GuardedPolicy:
+    """load_policy(spec, check=, scenario=) wrapped in a GuardedPolicy: what the commands run."""
+    return GuardedPolicy(load_policy(spec, check=check, scenario=scenario), spec)

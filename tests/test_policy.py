@@ -167,3 +167,72 @@ def test_the_policy_check_uses_the_scenarios_own_observation():
     check_policy(EightColumns(), "eight", scenario="cut-out")
     with pytest.raises(InputError, match=r"shape \(2, 7\)"):
         check_policy(EightColumns(), "eight", scenario="cut-in")
+
+
+BOOM_FILE = textwrap.dedent('''
+    import numpy as np
+
+    class Boom:
+        """Brakes gently, then fails on its 12th step of every batch."""
+        def reset(self, n):
+            self.calls = 0
+
+        def act(self, obs):
+            self.calls += 1
+            if self.calls == 12:
+                raise RuntimeError("sensor fault\\nsecond line")
+            return np.full((len(obs), 1), -1.0)
+
+    class NaNs:
+        def act(self, obs):
+            return np.full((len(obs), 1), np.nan if obs[0, 3] < 29.95 else -1.0)
+    ''')
+
+
+def test_a_guarded_policy_names_itself_and_the_step_and_keeps_the_cause():
+    import pickle
+
+    import envs
+    from envs.fsm import FSM
+    from scenario_risk.errors import PolicyError
+    from scenario_risk.policy import GuardedPolicy
+
+    namespace: dict = {}
+    exec(BOOM_FILE, namespace)
+    guarded = GuardedPolicy(namespace["Boom"](), "brake:Boom")
+    X = np.array([[30.0, 20.0, 0.8, 12.0], [25.0, 25.0, 1.0, 30.0]])
+    with pytest.raises(PolicyError) as info:
+        envs.rollout(X, controller=guarded)
+    assert str(info.value) == "--policy brake:Boom raised at step 12: RuntimeError: sensor fault"
+    assert isinstance(info.value.__cause__, RuntimeError)
+    with pytest.raises(PolicyError, match="^--policy p:NaNs returned non-finite accelerations at step 2$"):
+        envs.rollout(X, controller=GuardedPolicy(namespace["NaNs"](), "p:NaNs"), scenario="cut-in")
+    # the oracle: the FSM guarded is the FSM (same early termination, same outcomes), and it pickles (Dask)
+    fsm = GuardedPolicy(FSM(), "envs.fsm:FSM")
+    assert fsm.never_accelerates and pickle.loads(pickle.dumps(fsm)).spec == "envs.fsm:FSM"
+    for scenario in ("cut-in", "lead-braking"):
+        Y = np.array([[30.0, 20.0, 0.8, 12.0], [25.0, 12.0, 6.0, 25.0]]) if scenario == "cut-in" else \
+            np.array([[25.0, 12.0, 6.0, 25.0], [30.0, 40.0, 2.0, 30.0]])
+        plain, wrapped = envs.rollout(Y, controller=FSM(), scenario=scenario), envs.rollout(Y, controller=fsm,
+                                                                                          scenario=scenario)
+        for key in plain:
+            np.testing.assert_array_equal(plain[key], wrapped[key])
+
+
+@pytest.mark.parametrize("command", [["assess", *SMALL], ["compare", "--scenario", "cut-in", "--drivers",
+                                                          "fsm,cc_human", "--quiet"]])
+def test_a_policy_raising_mid_run_is_one_line_and_traceback_shows_it_whole(tmp_path, command):
+    (tmp_path / "brake.py").write_text(BOOM_FILE)
+    env = {"PYTHONPATH": str(ROOT), "PATH": "/usr/bin:/bin", "PYTHONDONTWRITEBYTECODE": "1"}
+    argv = [sys.executable, "-m", "scenario_risk", *command, "--policy", "brake:Boom", "--out", str(tmp_path / "out")]
+    proc = subprocess.run(argv, capture_output=True, text=True, cwd=tmp_path, env=env)
+    assert proc.returncode == 1 and "Traceback" not in proc.stderr, proc.stderr
+    assert proc.stderr.strip().splitlines() == [
+        f"scenario-risk {command[0]}: error: --policy brake:Boom raised at step 12: RuntimeError: sensor fault "
+        "(--traceback shows where)"]
+    assert proc.stdout == "" and sorted(p.name for p in tmp_path.iterdir()) == ["brake.py"]  # nothing written
+    proc = subprocess.run([*argv, "--traceback"], capture_output=True, text=True, cwd=tmp_path, env=env)
+    assert proc.returncode == 1 and proc.stderr.startswith("Traceback"), proc.stderr
+    assert 'brake.py", line 12, in act' in proc.stderr and "RuntimeError: sensor fault" in proc.stderr
+    assert proc.stderr.strip().endswith("PolicyError: --policy brake:Boom raised at step 12: RuntimeError: sensor "
+                                        "fault")

@@ -11,8 +11,8 @@ import warnings
 from dataclasses import replace
 from pathlib import Path
 
-from scenario_risk.commands.common import (check_out, load_parameters, load_reduced, output_folder,
-                                            positive_speed, whole_number)
+from scenario_risk.commands.common import (add_traceback_option, check_out, load_parameters, load_reduced,
+                                            output_folder, positive_speed, whole_number)
 from scenario_risk.errors import InputError
 
 DENSITIES = ("smoothed", "kde", "nf")
@@ -98,6 +98,7 @@ def register(subparsers) -> None:
                              "a class or zero-argument factory making one) with act(obs (n, 7) in the cut-in, (n, 8) "
                              "in the other scenarios) -> (n, 1) accelerations [m/s^2] and optionally reset(n), e.g. "
                              "mypolicy:IDM for a file mypolicy.py in the current folder")
+    add_traceback_option(p)
     p.add_argument("--seed", type=whole_number(0), default=0, help="seed of every draw (default 0)")
     p.add_argument("--out", type=Path, default=None,
                    help=f"folder for {RUNS_FILE} (every run), {SUMMARY_FILE} and {PLOT_FILE}")
@@ -110,9 +111,9 @@ def _policy(spec: str | None, scenario: str = "cut-in"):
     """The system under test: None for a built-in driver (fused, fastest), else the loaded batched policy."""
     if spec is None:
         return None
-    from scenario_risk.policy import load_policy
+    from scenario_risk.policy import guarded_policy
 
-    return load_policy(spec, scenario=scenario)
+    return guarded_policy(spec, scenario=scenario)
 
 
 def _fitter(kind: str, seed: int, progress: bool = False):

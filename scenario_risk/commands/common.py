@@ -66,6 +66,14 @@ def load_parameters(path: Path | None, job: str, scenario: str = "cut-in") -> np
     return df[list(names)].to_numpy(dtype=float)
 
 
+def add_traceback_option(p: argparse.ArgumentParser) -> None:
+    """--traceback: where a command runs a user's --policy, show Python's whole traceback of an error (the policy's
+    own exception included) instead of the one line."""
+    p.add_argument("--traceback", action="store_true",
+                   help="on an error (such as your --policy raising mid-run), print Python's whole traceback "
+                        "instead of the one line")
+
+
 def driver_list(text: str) -> tuple[str, ...]:
     """An argparse type for a comma-separated list of built-in drivers (envs.drivers.DRIVERS), each named once."""
     from envs.drivers import DRIVERS

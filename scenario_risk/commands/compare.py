@@ -11,7 +11,8 @@ import time
 import warnings
 from pathlib import Path
 
-from scenario_risk.commands.common import check_out, driver_list, load_parameters, output_folder, whole_number
+from scenario_risk.commands.common import (add_traceback_option, check_out, driver_list, load_parameters,
+                                            output_folder, whole_number)
 from scenario_risk.errors import InputError
 
 TABLE_FILE, SUMMARY_FILE, PLOT_FILE = "comparison.csv", "comparison.json", "comparison.png"
@@ -54,6 +55,7 @@ def register(subparsers) -> None:
                         "accelerations [m/s^2] (e.g. mypolicy:IDM for a file mypolicy.py here), named by this spec "
                         "in the table; repeat for several; estimated on its own (importance sampling: a policy "
                         "called from Python is taken to be expensive)")
+    add_traceback_option(p)
     p.add_argument("--data", type=Path, default=None,
                    help="parameter table of that scenario, .csv or .parquet (default: the scenario's bundled set)")
     p.add_argument("--density", choices=DENSITIES, default="smoothed",
@@ -119,9 +121,9 @@ def run(args: argparse.Namespace) -> int:
     check_out(args.out)
     if len(set(args.policy)) != len(args.policy):
         raise InputError("--policy: the same policy is named twice")
-    from scenario_risk.policy import load_policy
+    from scenario_risk.policy import guarded_policy
 
-    policies = {spec: load_policy(spec, scenario=args.scenario) for spec in args.policy}
+    policies = {spec: guarded_policy(spec, scenario=args.scenario) for spec in args.policy}
     drivers = tuple(args.drivers) + tuple(policies)
     say = (lambda msg: print(msg, file=sys.stderr)) if not args.quiet else (lambda msg: None)
     X = None if args.density == "world" else load_parameters(args.data, "compare", args.scenario)

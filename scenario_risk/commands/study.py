@@ -8,7 +8,8 @@ import sys
 import time
 from pathlib import Path
 
-from scenario_risk.commands.common import check_out, load_parameters, load_reduced, positive_speed, whole_number
+from scenario_risk.commands.common import (add_traceback_option, check_out, load_parameters, load_reduced,
+                                            positive_speed, whole_number)
 from scenario_risk.errors import InputError
 from scenario_risk.study.scenario import event_name
 
@@ -45,6 +46,7 @@ def register(subparsers) -> None:
     system.add_argument("--policy", default=None, metavar="MODULE:ATTR",
                         help="the system under test: a batched policy (act(obs) -> accelerations), stepped through "
                              "the scenario's vector env (default: the built-in FSM); e.g. mypolicy:IDM")
+    add_traceback_option(p)
     p.add_argument("--out", type=Path, default=None, help="study folder (default: study-PRESET)")
     p.add_argument("--scheduler", default=None, metavar="ADDRESS",
                    help="run the units on this dask.distributed scheduler (e.g. tcp://host:8786)")

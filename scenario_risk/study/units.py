@@ -111,9 +111,9 @@ _RISK_FIELDS = ("probability", "std_error", "ci_low", "ci_high", "collisions_mc"
 @functools.lru_cache(maxsize=4)
 def _policy(spec: str):
     """The preset's policy, loaded once per worker process (the command checked it before any work)."""
-    from scenario_risk.policy import load_policy
+    from scenario_risk.policy import guarded_policy
 
-    return load_policy(spec, check=False)
+    return guarded_policy(spec, check=False)
 
 
 def _problem(preset: Preset) -> tuple:
