@@ -55,7 +55,19 @@ def test_metadata_describes_its_bundled_file(scenario):
     assert list(meta["data"]["columns"]) == list(get_scenario(scenario).param_names)
     assert meta["true_risk"] == meta["true_risk_by_driver"]["fsm"]  # the earlier layout, kept
     w = world(scenario)
-    assert w.entropy == meta["entropy"]["value"] and 5.0 < w.entropy < 15.0
+    assert w.entropy == meta["entropy"]["value"]
+
+
+QUOTED_ENTROPY = {"cut-in": "9.940", "lead-braking": "11.611", "cut-out": "13.591"}  # docs/scenarios.md, data-sets.md
+
+
+@pytest.mark.parametrize("scenario", sorted(QUOTED_ENTROPY))
+def test_the_stored_entropy_is_found_again_from_fresh_draws(scenario):
+    """The stored -E log p (10^7 draws, +-0.0005 nats) against 2e5 fresh exact draws: +-0.016 nats (4 s.e.)."""
+    w = world(scenario)
+    assert f"{w.entropy:.3f}" == QUOTED_ENTROPY[scenario]
+    fresh, se = w.entropy_estimate(200_000, rng=20261219)
+    assert abs(fresh - w.entropy) < 4 * math.hypot(se, w.entropy_std_error)
 
 
 @pytest.mark.parametrize("scenario,driver", PAIRS)
@@ -88,6 +100,20 @@ def test_stored_true_risk_agrees_with_a_fresh_crude_monte_carlo(scenario, driver
     fresh = crude_monte_carlo(w, n, seed=20261215, chunk=250_000, simulate=driver_collisions(scenario, driver))
     se = math.hypot(fresh.std_error, w.true_std_error_of(driver))
     print(f"\n{scenario} {driver}: stored {p:.4e}, fresh {fresh.probability:.4e} +- {fresh.std_error:.1e} ({n} runs)")
+    assert abs(fresh.probability - p) < 4 * se
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("scenario,driver", PAIRS)
+def test_stored_true_risk_holds_at_its_quoted_precision(scenario, driver):
+    """The stored P is quoted to its relative standard error (0.15-0.72 %): 10^7 fresh draws (relative s.e.
+    0.3-3 %) must find it within 4 combined standard errors, i.e. to 1-5 % (the fast test above: 4-33 %)."""
+    w = world(scenario)
+    p = w.true_probability_of(driver)
+    fresh = crude_monte_carlo(w, 10_000_000, seed=20261219, chunk=1_000_000,
+                              simulate=driver_collisions(scenario, driver))
+    se = math.hypot(fresh.std_error, w.true_std_error_of(driver))
+    assert 4 * se / p < 0.05
     assert abs(fresh.probability - p) < 4 * se
 
 

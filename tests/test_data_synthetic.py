@@ -162,7 +162,7 @@ def test_metadata_matches_the_bundled_file_and_holds_the_true_risk():
     assert WORLD.true_probability == risk["probability"] and WORLD.true_std_error == risk["std_error"]
     print(f"\nentropy {WORLD.entropy:.4f} +- {WORLD.entropy_std_error:.4f} nats; "
           f"P = {WORLD.true_probability:.4e} +- {WORLD.true_std_error:.1e}")  # fmt: skip
-    assert 9.5 < WORLD.entropy < 11.5
+    assert f"{WORLD.entropy:.3f}" == "9.940" and WORLD.entropy_std_error < 6e-4  # as quoted: 9.940 +- 0.0005
     with pytest.raises(ValueError, match="default"):
         _ = SyntheticWorld(truck_weight=0.5).true_probability
 

@@ -1,5 +1,5 @@
 """`scenario-risk rate`: the rates it prints are rate x P of the estimator's own answer; the bias-aware total is the
-default, exactly what `--bias-aware` gives; bad input is one line, exit 2, nothing written.
+default; bad input is one line, exit 2, nothing written.
 
 Calls that do not test the bias-aware total pass --no-bias-aware: it costs 3 x --smoothed more KDE fits."""
 
@@ -137,41 +137,43 @@ BIAS_ARGS = ["rate", "--driver", "fsm", "--bootstrap", "2", "--smoothed", "3", "
 
 
 @pytest.fixture(scope="module")
-def default_and_flag(tmp_path_factory):
-    """The same call by default and with the explicit --bias-aware (the option as it was before it became the
-    default), each writing to the same folder name (the "wrote" line and the summary's file names alike)."""
+def default_run(tmp_path_factory):
+    """The default call (which is the bias-aware one), writing to a folder of its own."""
     base = tmp_path_factory.mktemp("bias")
-    res, runs = base / "res", {}
-    for name, flag in (("default", []), ("flag", ["--bias-aware"])):
-        rc, stdout, err = run(BIAS_ARGS + flag + ["--out", str(res)])
-        assert rc == 0, err
-        runs[name] = (stdout, res.rename(base / name))
-    return runs
+    rc, stdout, err = run(BIAS_ARGS + ["--out", str(base / "default")])
+    assert rc == 0, err
+    return {"default": (stdout, base / "default")}
 
 
-def test_the_default_is_the_bias_aware_total_exactly_as_the_explicit_flag_gives_it(default_and_flag):
-    (text, folder), (text_flag, folder_flag) = default_and_flag["default"], default_and_flag["flag"]
-    assert text == text_flag
-    for f in ("rates.json", "rates.png", "impact_speeds.png"):
-        assert (folder / f).read_bytes() == (folder_flag / f).read_bytes(), f
+def test_the_bias_aware_total_is_the_default_of_the_parser():
+    from scenario_risk.cli import build_parser
+
+    parse = build_parser().parse_args
+    assert parse(["rate", "--driver", "fsm"]).bias_aware is True
+    assert parse(["rate", "--driver", "fsm", "--bias-aware"]).bias_aware is True
+    assert parse(["rate", "--driver", "fsm", "--no-bias-aware"]).bias_aware is False
+
+
+def test_the_default_prints_and_writes_the_bias_aware_total(default_run):
+    text, folder = default_run["default"]
     assert re.search(r"^fsm +bias-aware +\d", text, re.M)
     assert "--no-bias-aware skipped it" not in text
     aware = json.loads((folder / "rates.json").read_text())["totals_bias_aware"]
     assert sorted(aware) == sorted(f"fsm/{k}/{u}" for k in ("collision", "injury") for u in ("hour", "km"))
 
 
-def test_no_bias_aware_leaves_the_bias_aware_total_out_and_the_plain_one_as_it_was(default_and_flag, tmp_path):
+def test_no_bias_aware_leaves_the_bias_aware_total_out_and_the_plain_one_as_it_was(default_run, tmp_path):
     rc, text, err = run(BIAS_ARGS + ["--no-bias-aware", "--out", str(tmp_path / "res")])
     assert rc == 0, err
     assert not re.search(r"bias-aware +\d", text)
     note = [line for line in text.splitlines() if "--no-bias-aware" in line]
     assert len(note) == 1 and "nor its smoothing bias (no bias-aware total: --no-bias-aware skipped it)" in note[0]
     plain = json.loads((tmp_path / "res" / "rates.json").read_text())
-    default = json.loads((default_and_flag["default"][1] / "rates.json").read_text())
+    default = json.loads((default_run["default"][1] / "rates.json").read_text())
     assert "totals_bias_aware" not in plain
     assert plain["totals"] == default["totals"] and plain["per_event"] == default["per_event"]  # the option adds
     # the figure without the bias-aware markers is another figure (the plain parts are the same, above)
-    assert (tmp_path / "res" / "rates.png").read_bytes() != (default_and_flag["default"][1] / "rates.png").read_bytes()
+    assert (tmp_path / "res" / "rates.png").read_bytes() != (default_run["default"][1] / "rates.png").read_bytes()
 
 
 def test_help_names_both_spellings_and_the_flag_still_parses():
@@ -205,10 +207,10 @@ def test_no_collision_by_default_gives_the_plain_bound_not_an_error(tmp_path):
     assert t["expected"] == 0.0 and t["ci_low"] == 0.0 and t["ci_high"] > 0.0
 
 
-def test_bias_aware_totals_correct_the_kdes_upward_smoothing_bias(default_and_flag):
-    # the KDE of the bundled cut-ins puts about twice the world's P on collisions (README): the smoothed bootstrap
+def test_bias_aware_totals_correct_the_kdes_upward_smoothing_bias(default_run):
+    # the KDE of the bundled cut-ins puts about twice the world's P on collisions (docs/assess.md): the smoothed bootstrap
     # sees that and corrects downwards
-    s = json.loads((default_and_flag["flag"][1] / "rates.json").read_text())
+    s = json.loads((default_run["default"][1] / "rates.json").read_text())
     plain, aware = s["totals"]["fsm/collision/km"], s["totals_bias_aware"]["fsm/collision/km"]
     assert 0 < aware["expected"] < plain["expected"]
     assert aware["ci_low"] < aware["expected"] < aware["ci_high"]
@@ -317,3 +319,46 @@ def test_smoothed_total_is_the_rate_times_the_smoothed_p_and_the_empirical_count
     rc, stdout, _ = run(["rate", "--driver", "fsm", "--bootstrap", "3", "--no-bias-aware", "--no-smoothed-total",
                          "--json", "--quiet"])
     assert rc == 0 and "totals_smoothed" not in json.loads(stdout)
+
+
+def test_help_prints_single_percent_signs_and_the_default_driver():
+    rc, stdout, _ = run(["rate", "--help"])
+    text = " ".join(stdout.split())
+    assert rc == 0 and "%%" not in stdout and "95 % interval" in text
+    assert "or all (default fsm)" in text
+    from scenario_risk.cli import build_parser
+
+    assert build_parser().parse_args(["rate"]).driver == "fsm"  # --driver is optional: fsm, as everywhere
+
+
+def _totals(drivers, scenarios=("cut-in",), scale=1.0):
+    from scenario_risk.rate.exposure import ExposureRate
+    from scenario_risk.rate.total import Term, total
+
+    rate = ExposureRate(120, 3.0e7, "km")
+    return {(d, kind, "km"): total([Term(s, rate, scale * p * (1 + i), 0.1 * p, 0.05 * p, 5)
+                                    for s in scenarios])
+            for i, d in enumerate(drivers) for kind, p in (("collision", 4e-3), ("injury", 1e-3))}
+
+
+@pytest.mark.parametrize("drivers, bias_aware", [(["fsm"], True), (["fsm"], False), (["fsm", "rss", "reg157"], True)])
+def test_every_marker_of_the_rates_figure_has_its_own_tick_naming_it(drivers, bias_aware):
+    from scenario_risk.rate.figures import plot_rates
+    from scenario_risk.rate.rates import human_rate
+
+    tot = _totals(drivers)
+    fig = plot_rates(tot, human_rate("km"), _totals(drivers, scale=1.3) if bias_aware else None)
+    ax = fig.axes[0]
+    ticks = ax.get_xticks()
+    labels = [t.get_text() for t in ax.get_xticklabels()]
+    markers = sorted(float(line.get_xdata()[0]) for line in ax.get_lines()
+                     if line.get_marker() in ("o", "v") and len(line.get_xdata()) == 1)
+    per_driver = 4 if bias_aware else 2
+    assert len(markers) == len(ticks) == len(labels) == per_driver * len(drivers)
+    assert list(ticks) == markers  # one tick under each marker, none between them
+    assert len(set(labels)) == len(labels)
+    for i, d in enumerate(drivers):
+        mine = labels[i * per_driver:(i + 1) * per_driver]
+        assert all(label.startswith(f"{d}\n") for label in mine)
+        assert sum("injury" in label for label in mine) == per_driver // 2
+        assert sum("bias-aware" in label for label in mine) == (2 if bias_aware else 0)
