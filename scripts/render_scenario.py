@@ -33,7 +33,7 @@ def main() -> None:
         if Path(args.out).suffix.lower() not in (".gif", ".png"):
             raise ValueError(f"animation file must end in .gif or .png, got {Path(args.out).name!r}")
         frames, captions, info = run_frames(args.params, policy=args.driver, every=args.every, scenario=args.scenario)
-        path = save(frames, args.out, captions)
+        path = save(frames, args.out, captions, legend=info["legend"])
     except (ValueError, OSError) as err:
         print(f"render_scenario: {err}", file=sys.stderr)
         raise SystemExit(2) from None

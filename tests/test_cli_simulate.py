@@ -102,7 +102,7 @@ def test_pictures_have_ordinary_permissions_a_key_and_the_collision_marked(tmp_p
 
     frames, captions, info = run_frames((30.0, 20.0, 0.8, 12.0))
     legend = info["legend"]
-    assert isinstance(legend, Legend) and legend.px_per_m > 0 and legend.ego_rgb != legend.cutin_rgb
+    assert isinstance(legend, Legend) and legend.px_per_m > 0 and legend.ego_rgb != legend.others[0][1]
     umask = os.umask(0o022)
     try:
         for name in ("c.gif", "c.png"):
@@ -121,7 +121,7 @@ def test_pictures_have_ordinary_permissions_a_key_and_the_collision_marked(tmp_p
     assert (crash[24 + h // 2, 1] == red).all() and not (calm[24 + h // 2, 1] == red).all()
     # the key shows both vehicles' colours and a scale bar SCALE_BAR_M long at the renderer's scale
     band = calm[24 + h :]
-    for rgb in (legend.ego_rgb, legend.cutin_rgb):
+    for rgb in (legend.ego_rgb, legend.others[0][1]):
         assert (band == np.array(rgb)).all(axis=2).sum() > 50
     dark = (band.max(axis=2) < 60)
     row = dark[dark.sum(axis=1).argmax()]

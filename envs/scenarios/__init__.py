@@ -2,6 +2,7 @@
 
     from envs.scenarios import get_scenario, SCENARIOS
     spec = get_scenario("cut-out")        # .param_names, .units, .validate(X), .is_valid(X), .env_id, ...
+    spec.axis_label("gap")                # 'initial gap: cut-out vehicle's rear to ego's front [m]'
 
 A scenario module holds its parameter names, units and valid set, the initial state, the other vehicles' motion,
 what the ego perceives and the outcome records, as compiled functions on one state row (reset_run, step_run,
@@ -32,6 +33,35 @@ class Scenario:
     description: str
     entry_point: str  # the highway-env env class
     vector_entry_point: str  # the native vector env class
+    param_labels: tuple[str, ...]  # each parameter in words, without its unit (that is `units`): axes, tables
+    other_vehicles: tuple[str, ...]  # the vehicles beside the ego, in the env's order (road.vehicles[1:]): the key
+
+    def __post_init__(self) -> None:
+        d = len(self.param_names)
+        if len(self.units) != d or len(self.param_labels) != d:
+            raise ValueError(f"{self.name}: {d} parameters, {len(self.units)} units, {len(self.param_labels)} labels")
+        if not self.other_vehicles:
+            raise ValueError(f"{self.name}: name at least one vehicle beside the ego")
+
+    def axis_label(self, name: str) -> str:
+        """Parameter `name` in words with its unit, e.g. "initial ego speed [m/s]"; ValueError for another name."""
+        if name not in self.param_names:
+            raise ValueError(f"{self.name} has no parameter {name!r}: its parameters are {', '.join(self.param_names)}")
+        i = self.param_names.index(name)
+        return f"{self.param_labels[i]} [{self.units[i]}]"
+
+    @property
+    def perceived(self) -> str:
+        """The vehicle the observation's other-vehicle fields (gaps, its speed) describe: the one vehicle beside
+        the ego, or, where there are several, whichever the ego perceives."""
+        return self.other_vehicles[0] if len(self.other_vehicles) == 1 else "perceived vehicle"
+
+    @property
+    def struck(self) -> str:
+        """The vehicle an impact speed (ego speed minus its speed at the first contact) is measured against."""
+        if len(self.other_vehicles) == 1:
+            return self.other_vehicles[0]
+        return "struck vehicle (" + " or ".join(self.other_vehicles) + ")"
 
     @property
     def kernel(self) -> ModuleType:
@@ -53,24 +83,37 @@ SCENARIOS: dict[str, Scenario] = {
         ("ego_speed", "cutin_speed", "lateral_speed", "distance"), ("m/s", "m/s", "m/s", "m"), 0,
         "a vehicle from the adjacent lane moves in ahead of the ego",
         "envs.cut_in:CutInEnv", "envs.vector:CutInVectorEnv",
+        param_labels=("initial ego speed", "speed of the cut-in vehicle", "lateral speed of the cut-in vehicle",
+                      "initial gap: cut-in's rear to ego's front"),
+        other_vehicles=("cut-in vehicle",),
     ),
     "cut-out": Scenario(
         "cut-out", "scenario_risk/CutOut-v0", "envs.scenarios.cut_out",
         ("ego_speed", "gap", "lateral_speed", "obstacle_distance"), ("m/s", "m", "m/s", "m"), 1,
         "the lead leaves the ego lane and reveals a stationary vehicle",
         "envs.cut_out:CutOutEnv", "envs.scenario_vector:CutOutVectorEnv",
+        param_labels=("initial ego speed", "initial gap: cut-out vehicle's rear to ego's front",
+                      "lateral speed of the cut-out vehicle",
+                      "distance: cut-out vehicle's front to stationary vehicle's rear"),
+        other_vehicles=("cut-out vehicle", "stationary vehicle"),
     ),
     "lead-braking": Scenario(
         "lead-braking", "scenario_risk/LeadBraking-v0", "envs.scenarios.lead_braking",
         ("ego_speed", "gap", "deceleration", "speed_drop"), ("m/s", "m", "m/s^2", "m/s"), 1,
         "the lead brakes at a constant deceleration by a speed drop",
         "envs.lead_braking:LeadBrakingEnv", "envs.scenario_vector:LeadBrakingVectorEnv",
+        param_labels=("initial speed of ego and lead vehicle", "initial gap: lead's rear to ego's front",
+                      "deceleration of the lead vehicle", "speed drop of the lead vehicle"),
+        other_vehicles=("lead vehicle",),
     ),
     "cut-in-jrc": Scenario(
         "cut-in-jrc", "scenario_risk/CutInJRC-v0", "envs.scenarios.cut_in_jrc",
         ("ego_speed", "cutin_speed", "lateral_speed", "distance"), ("m/s", "m/s", "m/s", "m"), 0,
         "the cut-in as the JRC reference loop runs it: the lateral speed ramps up before the nominal start",
         "envs.cut_in_jrc:CutInJRCEnv", "envs.scenario_vector:CutInJRCVectorEnv",
+        param_labels=("ego speed", "speed of the cut-in vehicle", "lateral speed the cut-in vehicle reaches",
+                      "gap at the nominal start: cut-in's rear to ego's front"),
+        other_vehicles=("cut-in vehicle",),
     ),
 }
 """The registered scenarios; the cut-in is the default everywhere."""
