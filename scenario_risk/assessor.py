@@ -972,9 +972,13 @@ class Assessor:
         return values
 
     def _name_columns(self, df: pd.DataFrame) -> pd.DataFrame:
+        """The runs with their parameter columns named, and the built-in scenario they ran in (None for a user's
+        simulator) in attrs["scenario"]: the figures (scenario_risk.plots) take their labels from its spec."""
         d = sum(1 for c in df.columns if isinstance(c, int))
         names = self.param_names if self.param_names is not None and len(self.param_names) == d else None
-        return df.rename(columns={k: (names[k] if names else f"x{k}") for k in range(d)})
+        named = df.rename(columns={k: (names[k] if names else f"x{k}") for k in range(d)})
+        named.attrs["scenario"] = self.scenario
+        return named
 
 
 def _log_mixture(proposals: list[tuple[Density, float, int]], X: np.ndarray) -> np.ndarray:

@@ -12,15 +12,62 @@ MAX_BACKGROUND_POINTS = 20_000
 # Parameter planes of the cut-in that show the collisions best: closing speed (ego_speed - cutin_speed, derived)
 # against the gap, and the lateral speed against the ego speed.
 CUT_IN_PLANES = (("distance", "closing_speed"), ("lateral_speed", "ego_speed"))
+# Share of each panel's data range left free beyond the outermost point drawn, so that no marker is clipped.
+MARGIN = 0.05
 
-LABELS: dict[str, str] = {
-    "distance": "initial gap: cut-in's rear to ego's front [m]",
-    "closing_speed": "closing speed = ego speed - cut-in speed [m/s]\n(> 0: the ego is faster)",
-    "lateral_speed": "lateral speed of the cut-in vehicle [m/s]",
-    "ego_speed": "initial ego speed [m/s]",
-    "cutin_speed": "speed of the cut-in vehicle [m/s]",
-}
-"""Axis names a reader understands without the code, with units; derived quantities explained."""
+
+def scenario_of(runs: pd.DataFrame, scenario=None):
+    """The scenario spec (envs.scenarios.Scenario) whose labels and units name a runs table's axes, or None.
+
+    scenario: a spec or a registered name; default the one the Assessor recorded (runs.attrs["scenario"]), else
+    the first registered scenario that has every parameter column (a runs table from elsewhere, or a reduced
+    cut-in such as scenario_risk.fixed_lateral_speed's), else None (a user's simulator: the column names)."""
+    from envs.scenarios import SCENARIOS, Scenario, get_scenario
+
+    if isinstance(scenario, Scenario):
+        return scenario
+    name = scenario if scenario is not None else runs.attrs.get("scenario")
+    if name is not None:
+        return get_scenario(name)
+    params = set(_param_columns(runs))
+    return next((s for s in SCENARIOS.values() if params and params <= set(s.param_names)), None)
+
+
+def axis_labels(spec) -> dict[str, str]:
+    """{column: axis label with its unit} of a scenario's parameters (its spec's words and units), with the cut-in's
+    derived closing speed; {} for None."""
+    if spec is None:
+        return {}
+    labels = {name: spec.axis_label(name) for name in spec.param_names}
+    if "cutin_speed" in spec.param_names:
+        labels["closing_speed"] = (f"closing speed = ego speed - speed of the {spec.struck} [m/s]\n"
+                                   "(> 0: the ego is faster)")
+    return labels
+
+
+def _limits(background: pd.Series, shown: pd.Series) -> tuple[float, float]:
+    """Axis limits that hold the bulk of the background (0.2 % to 99.8 %: a few far-out draws do not squash the
+    panel) and every point in `shown` (the collisions), with MARGIN of the range free on either side."""
+    parts = [v for v in (background.quantile(0.002), background.quantile(0.998), shown.min(), shown.max())
+             if np.isfinite(v)]
+    lo, hi = min(parts), max(parts)
+    pad = MARGIN * (hi - lo) if hi > lo else max(abs(lo), 1.0) * MARGIN
+    return lo - pad, hi + pad
+
+
+def impact_speed_bins(speeds: np.ndarray, n_bins: int) -> np.ndarray:
+    """Histogram edges [m/s] of about n_bins equal bins, 0 always an edge: non-negative impact speeds start at 0,
+    and no bin mixes negative (the other vehicle the faster) and positive ones.
+
+    >>> impact_speed_bins(np.array([0.4, 3.0, 9.5]), 4)[[0, -1]].tolist()
+    [0.0, 10.0]
+    """
+    speeds = np.asarray(speeds, dtype=float)
+    lo, hi = min(0.0, float(speeds.min())), max(0.0, float(speeds.max()))
+    raw = max(hi - lo, 1e-9) / n_bins
+    decade = 10 ** np.floor(np.log10(raw))
+    width = decade * next(m for m in (1, 2, 2.5, 5, 10) if m * decade >= raw)  # a round width: edges easy to read
+    return width * np.arange(np.floor(lo / width), np.ceil(hi / width) + 1)
 
 
 def _planes(runs: pd.DataFrame, planes: Sequence[tuple[str, str]] | None) -> list[tuple[str, str]]:
@@ -79,20 +126,23 @@ def weight_cap(est) -> float | None:
 
 
 def plot_assessment(runs: pd.DataFrame, planes: Sequence[tuple[str, str]] | None = None, title: str = "",
-                    weight_cap: float | None = None):
+                    weight_cap: float | None = None, scenario=None):
     """Figure: crude-MC and IS runs in two parameter planes (collisions marked) and the importance weights (or,
-    for crude Monte Carlo alone, the collisions' impact speeds).
+    for crude Monte Carlo alone, the impact speeds of the final stage's collisions, those the estimate counts).
 
     runs: `RiskEstimate.runs` (stage, parameters, collision, min_ttc, weight, ...). weight_cap: the bound on the
-    weights (see `weight_cap`), drawn on the histogram when given. The crude-MC collisions are drawn last and
-    largest, so that the many importance-sampling collisions never hide them; the legend sits below the panels.
-    Returns a matplotlib Figure (Agg canvas; save it with fig.savefig).
+    weights (see `weight_cap`), drawn on the histogram when given. scenario: whose words and units label the axes
+    (a name or spec; default `scenario_of(runs)`). The crude-MC collisions are drawn last and largest, so that the
+    many importance-sampling collisions never hide them; every collision that carries weight lies inside the
+    panels; the legend sits below them. Returns a matplotlib Figure (Agg canvas; save it with fig.savefig).
     """
     from matplotlib.figure import Figure
     from matplotlib.lines import Line2D
 
     if "ego_speed" in runs and "cutin_speed" in runs and "closing_speed" not in runs:
         runs = runs.assign(closing_speed=runs["ego_speed"] - runs["cutin_speed"])
+    spec = scenario_of(runs, scenario)
+    labels = axis_labels(spec)
     planes = _planes(runs, planes)
     fig = Figure(figsize=(5.4 * (len(planes) + 1), 5.6), layout="constrained")
     axes = fig.subplots(1, len(planes) + 1)
@@ -100,6 +150,9 @@ def plot_assessment(runs: pd.DataFrame, planes: Sequence[tuple[str, str]] | None
     ad = runs[~runs["stage"].isin(["mc", "pilot", "is"])]  # the pilot (drawn from the final q, sizing it) is left out
     is_ = runs[runs["stage"] == "is"]
     hits = {name: frame[frame["collision"]] for name, frame in (("mc", mc), ("ad", ad), ("is", is_))}
+    # crude MC alone (method auto): a first stage sizes the final one, and the estimate counts the final one only
+    final_mc = "final" in mc and mc["final"].astype(bool).any()
+    counted = hits["mc"][hits["mc"]["final"].astype(bool)] if final_mc else hits["mc"]
     # hundreds of thousands of crude runs (method auto) would only grey the planes and slow the figure: draw a
     # fixed random subset of them (every collision is still drawn) and say so in the legend
     mc_shown = mc.sample(MAX_BACKGROUND_POINTS, random_state=0) if len(mc) > MAX_BACKGROUND_POINTS else mc
@@ -118,19 +171,22 @@ def plot_assessment(runs: pd.DataFrame, planes: Sequence[tuple[str, str]] | None
                    lw=0.8 if big else 0.3, zorder=5, rasterized=not big)
         # the importance density's heavy-tailed (Cauchy) share draws a few runs far out, where p is ~0: frame
         # the exposure's runs and the collisions that carry weight, not those
-        frame = pd.concat([mc_shown[[xc, yc]], *(h[[xc, yc]] for h in _weighty(hits).values())])
-        if len(frame):
-            lo, hi = frame.quantile(0.002), frame.quantile(0.998)
-            pad = 0.05 * (hi - lo)
-            ax.set_xlim(lo[xc] - pad[xc], hi[xc] + pad[xc])
-            ax.set_ylim(lo[yc] - pad[yc], hi[yc] + pad[yc])
-        ax.set_xlabel(LABELS.get(xc, xc))
-        ax.set_ylabel(LABELS.get(yc, yc))
+        shown = pd.concat([h[[xc, yc]] for h in _weighty(hits).values()])
+        if len(mc_shown) or len(shown):
+            background = mc_shown if len(mc_shown) else shown
+            ax.set_xlim(*_limits(background[xc], shown[xc]))
+            ax.set_ylim(*_limits(background[yc], shown[yc]))
+        ax.set_xlabel(labels.get(xc, xc))
+        ax.set_ylabel(labels.get(yc, yc))
         ax.grid(alpha=0.25, lw=0.5)
+    sampled = f", {len(mc_shown)} shown" if len(mc_shown) < len(mc) else ""
+    final = (f"; {len(counted)} in the final stage, which the estimate counts" if len(counted) < len(hits["mc"])
+             else "")
     handles = [
-        Line2D([], [], ls="", marker="o", ms=4, color="0.65", label=f"crude MC runs, drawn from the exposure ({len(mc)}"
-                                                                   + (f", {len(mc_shown)} shown)" if len(mc_shown) < len(mc) else ")")),
-        Line2D([], [], ls="", marker="D", ms=6, color="k", mec="white", label=f"crude MC collisions ({len(hits['mc'])})"),
+        Line2D([], [], ls="", marker="o", ms=4, color="0.65",
+               label=f"crude MC runs, drawn from the exposure ({len(mc)}{sampled})"),
+        Line2D([], [], ls="", marker="D", ms=6, color="k", mec="white",
+               label=f"crude MC collisions ({len(hits['mc'])}{final})"),
     ]
     if len(is_):
         handles[1:1] = [Line2D([], [], ls="", marker="o", ms=4, color="tab:blue",
@@ -144,7 +200,7 @@ def plot_assessment(runs: pd.DataFrame, planes: Sequence[tuple[str, str]] | None
                               label=f"adaptation collisions ({len(hits['ad'])})"))
     fig.legend(handles=handles, loc="outside lower center", ncol=3, fontsize=8, frameon=False)
     ax = axes[-1]
-    w = is_.loc[is_["collision"], "weight"].to_numpy()
+    w = hits["is"]["weight"].to_numpy()
     w = w[w > 0]
     if w.size:
         # weights more than 12 orders of magnitude below the largest add nothing to P: they stack at the left edge
@@ -152,8 +208,10 @@ def plot_assessment(runs: pd.DataFrame, planes: Sequence[tuple[str, str]] | None
         ax.hist(logw, bins=min(60, max(10, w.size // 20)), color="tab:red", alpha=0.8)
         share = np.sort(w)[::-1].cumsum() / w.sum()
         top = int(np.searchsorted(share, 0.5)) + 1
-        ax.set_title(f"weights of the {w.size} importance-sampling collisions:\nthe {top} largest carry half of P",
-                     fontsize=9)
+        zero = len(hits["is"]) - w.size  # weights that underflow to 0 (far in p's tail): counted, not drawn
+        ax.set_title(f"weights of the {len(hits['is'])} importance-sampling collisions"
+                     + (f" ({zero} of weight 0 not drawn)" if zero else "")
+                     + f":\nthe {top} largest carry half of P", fontsize=9)
         ax.set_xlabel("log10 importance weight p / q\n(a run with weight w counts as w crude-MC runs)")
         ax.set_ylabel("collisions")
         if weight_cap is not None and np.isfinite(weight_cap) and weight_cap > 0:
@@ -165,19 +223,29 @@ def plot_assessment(runs: pd.DataFrame, planes: Sequence[tuple[str, str]] | None
         ax.text(0.5, 0.5, "no collision in the importance-sampling stage", ha="center", va="center",
                 transform=ax.transAxes)
         ax.set_axis_off()
-    elif len(hits["mc"]) and "impact_speed" in hits["mc"]:
-        # crude MC alone (no weights: every run counts once): how hard the collisions are
-        ax.hist(hits["mc"]["impact_speed"], bins=min(40, max(8, len(hits["mc"]) // 20)), color="k", alpha=0.75)
-        ax.set_title(f"crude Monte Carlo only: every run counts once;\nimpact speeds of the {len(hits['mc'])} "
-                     "collisions", fontsize=9)
-        ax.set_xlabel("impact speed = ego speed - cut-in speed at the first contact [m/s]")
-        ax.set_ylabel("collisions")
+    elif len(counted) and "impact_speed" in counted:
+        _impact_speeds(ax, counted["impact_speed"].to_numpy(dtype=float), len(counted) < len(hits["mc"]),
+                       "other vehicle" if spec is None else spec.struck)
     else:
         ax.text(0.5, 0.5, "no collision", ha="center", va="center", transform=ax.transAxes)
         ax.set_axis_off()
     if title:
         fig.suptitle(title, fontsize=10)
     return fig
+
+
+def _impact_speeds(ax, speeds: np.ndarray, final_only: bool, struck: str) -> None:
+    """The crude-MC-only panel: a histogram of the collisions' impact speeds [m/s] (n,), bins from 0 (or below,
+    where the struck vehicle was the faster), the count in the title as the estimate's text gives it."""
+    ax.hist(speeds, bins=impact_speed_bins(speeds, min(40, max(8, len(speeds) // 20))), color="k", alpha=0.75)
+    which = " of the final stage (the estimate's)" if final_only else ""
+    below = int((speeds < 0).sum())
+    ax.set_title(f"crude MC only, every run counts once: impact speeds\nof the {len(speeds)} collisions{which}"
+                 + (f";\n{below} below 0: the {struck} was the faster" if below else ""), fontsize=9)
+    if below:
+        ax.axvline(0.0, color="0.4", lw=0.8)
+    ax.set_xlabel(f"impact speed = ego speed - speed of the {struck}\nat the first contact [m/s]")
+    ax.set_ylabel("collisions")
 
 
 def _weighty(hits: dict) -> dict:
