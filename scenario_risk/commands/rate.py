@@ -28,13 +28,13 @@ def register(subparsers) -> None:
         help="expected collisions and injury collisions per hour and per 10^6 km for a driver, with all uncertainties",
         description="Fit the exposure density of each scenario type, estimate P(collision) and P(injury collision) "
         "per event for the driver(s), and multiply by the scenario's exposure rate: expected collisions and "
-        "injury collisions per vehicle-hour and per 10^6 vehicle-km, per scenario type and summed, with a 95 %% "
+        "injury collisions per vehicle-hour and per 10^6 vehicle-km, per scenario type and summed, with a 95 % "
         "interval holding the exposure-rate, simulation and density (bootstrap) errors and a table of which "
         "dominates; beside a published human crash rate. By default also the total corrected for the KDE's "
         "smoothing bias, which the plain interval misses (--no-bias-aware skips it).",
     )
-    p.add_argument("--driver", required=True, metavar="NAME",
-                   help="built-in driver(s): fsm, rss, cc_human, reg157, a comma-separated list, or all")
+    p.add_argument("--driver", default="fsm", metavar="NAME",
+                   help="built-in driver(s): fsm, rss, cc_human, reg157, a comma-separated list, or all (default fsm)")
     p.add_argument("--scenarios", default="cut-in", metavar="S[,S...]",
                    help="scenario types with a stated exposure rate, or any one with --data and --highd "
                         "(default cut-in)")

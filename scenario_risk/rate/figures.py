@@ -6,47 +6,60 @@ from __future__ import annotations
 import numpy as np
 
 
+KINDS = ("collision", "injury")
+KIND_LABELS = {"collision": "collisions", "injury": "injury collisions"}
+KIND_COLOURS = {"collision": "tab:red", "injury": "tab:purple"}
+
+
+def rate_columns(drivers: list[str], bias_aware: bool) -> list[tuple[int, str, str, str]]:
+    """The markers of the rates figure, one tick each: (x, driver, kind, variant), variant "plain" or "bias-aware";
+    the drivers' groups one slot apart."""
+    variants = ("plain", "bias-aware") if bias_aware else ("plain",)
+    per_driver = len(KINDS) * len(variants)
+    return [(i * (per_driver + 1) + j * len(variants) + k, d, kind, variant)
+            for i, d in enumerate(drivers) for j, kind in enumerate(KINDS) for k, variant in enumerate(variants)]
+
+
 def plot_rates(tot: dict, human, tot_bias: dict | None = None):
     """tot: {(driver, kind, unit): Total}; human: ExposureRate per km; tot_bias: the bias-aware totals (hollow
-    markers beside the plain ones). Returns a matplotlib Figure."""
+    markers beside the plain ones). Every marker has its own x tick naming its driver, kind and variant; with
+    several scenario types, small crosses beside a plain marker are each type's share. Returns a matplotlib
+    Figure."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
     drivers = list(dict.fromkeys(d for d, _, _ in tot))
-    fig, ax = plt.subplots(figsize=(8, 4.5))
-    colours = {"collision": "tab:red", "injury": "tab:purple"}
-    labels = {"collision": "collisions", "injury": "injury collisions"}
-    for j, kind in enumerate(("collision", "injury")):
-        for i, d in enumerate(drivers):
-            t = tot[(d, kind, "km")]
-            x0 = i + (j - 0.5) * 0.3
-            scen = list(t.terms)
-            for k, term in enumerate(scen):  # each scenario type: small marker
-                if len(scen) > 1:
-                    ax.plot(x0 + 0.06 * (k + 1), term.expected * 1e6, "x", color=colours[kind], alpha=0.6)
-            lo, hi = t.ci()
-            mu = t.expected * 1e6
-            ax.errorbar([x0], [max(mu, hi * 1e6 * 1e-3)], yerr=[[max(mu, 0) - lo * 1e6 if mu > 0 else 0],
-                                                                   [hi * 1e6 - mu]],
-                        fmt="o" if mu > 0 else "v", color=colours[kind], capsize=4,
-                        label=labels[kind] if i == 0 else None)
-    for j, kind in enumerate(("collision", "injury")) if tot_bias else []:
-        for i, d in enumerate(drivers):
-            t = tot_bias[(d, kind, "km")]
-            lo, hi = t.ci()
-            mu = t.expected * 1e6
-            if mu > 0:
-                ax.errorbar([i + (j - 0.5) * 0.3 + 0.1], [mu], yerr=[[mu - lo * 1e6], [hi * 1e6 - mu]], fmt="o",
-                            mfc="white", color=colours[kind], capsize=3,
-                            label=f"{labels[kind]}, bias-aware" if i == 0 else None)
+    columns = rate_columns(drivers, bool(tot_bias))
+    fig, ax = plt.subplots(figsize=(max(8.0, 0.85 * len(columns) + 2.0), 5.0))
+    labelled = set()
+    for x, d, kind, variant in columns:
+        t = (tot if variant == "plain" else tot_bias)[(d, kind, "km")]
+        colour = KIND_COLOURS[kind]
+        if variant == "plain" and len(t.terms) > 1:
+            for k, term in enumerate(t.terms):  # each scenario type: a small cross beside the total
+                part = f"one scenario type's part of the {KIND_LABELS[kind]}"
+                ax.plot(x + 0.12 * (k + 1), term.expected * 1e6, "x", color=colour, alpha=0.6,
+                        label=None if part in labelled else part)
+                labelled.add(part)
+        lo, hi, mu = (v * 1e6 for v in (*t.ci(), t.expected))
+        label = KIND_LABELS[kind] + (", bias-aware" if variant == "bias-aware" else "")
+        y = mu if mu > 0 else hi * 1e-3  # no collision: a downward triangle (the log axis has no 0), bar to the bound
+        ax.errorbar([x], [y], yerr=[[y - lo if mu > 0 else 0], [hi - y]],
+                    fmt="o" if mu > 0 else "v", color=colour, capsize=4 if variant == "plain" else 3,
+                    mfc="white" if variant == "bias-aware" else colour,
+                    label=None if label in labelled else label)
+        labelled.add(label)
     lo, hi = human.garwood()
     ax.axhspan(lo * 1e6, hi * 1e6, color="0.6", alpha=0.4)
     ax.axhline(human.rate * 1e6, color="0.3", ls="--",
                label="human: police-recorded injury crashes,\nGerman Autobahnen 2020 (Destatis)")
     ax.set_yscale("log")
-    ax.set_xticks(range(len(drivers)), drivers)
+    ax.set_xticks([c[0] for c in columns],
+                  ["\n".join([d, *KIND_LABELS[kind].split()] + (["bias-aware"] if variant == "bias-aware" else []))
+                   for _, d, kind, variant in columns], fontsize=8)
+    ax.set_xlim(-0.7, columns[-1][0] + 0.7)
     scen_names = ", ".join(dict.fromkeys(term.scenario for t in tot.values() for term in t.terms))
     ax.set_ylabel("expected per 10^6 vehicle-km")
     ax.set_title(f"Expected collisions per 10^6 km ({scen_names}), 95 % intervals")
