@@ -31,18 +31,19 @@ def cut_in_ttc(dx, v_e, u_c, y_c, vy_now):
     return start if start < lon[1] else math.inf
 
 
-def cut_in_jrc(params, driver, early_termination=True):
-    """One run: {"collision", "min_ttc", "impact_speed", "steps", "ramp"}."""
+def cut_in_jrc(params, driver, early_termination=True, ramped=True):
+    """One run: {"collision", "min_ttc", "impact_speed", "steps", "ramp"}. ramped=False: no ramp, the run starts at
+    the nominal start with the full lateral speed, which is the plain cut-in of docs/scenario.md."""
     v0, u, vy_full, dist = (float(p) for p in params)
     ramp = 0
-    while ramp * RAMP < vy_full:
+    while ramped and ramp * RAMP < vy_full:
         ramp += 1
     x_e, v_e, a_e = 0.0, v0, 0.0
     x_c = dist + L + (v0 - u) * ramp * DT
     y_c = LANE + sum(k * RAMP * DT for k in range(ramp))
 
     def vy(k, y):
-        return 0.0 if y <= 0 else min(k * RAMP, vy_full)
+        return 0.0 if y <= 0 else (min(k * RAMP, vy_full) if ramped else vy_full)
 
     min_ttc = cut_in_ttc(x_c - x_e, v_e, u, y_c, vy(0, y_c))
     for k in range(ramp + STEPS):

@@ -1,6 +1,6 @@
 """The `cut-in-jrc` scenario (envs.scenarios.cut_in_jrc): single env, vector env and fused rollout against each
-other (exactly) and against a plain-Python oracle (tests/cut_in_jrc_oracle.py); its ramp, its horizon, its
-valid set. The agreement with the JRC code itself: tests/test_jrc_agreement.py (needs a JRC snapshot)."""
+other (exactly) and against a plain-Python oracle (tests/cut_in_jrc_oracle.py), which without its ramp is also the
+oracle of the plain cut-in with every driver; its ramp, its horizon, its valid set. The agreement with the JRC code itself: tests/test_jrc_agreement.py (needs a JRC snapshot)."""
 
 from __future__ import annotations
 
@@ -85,6 +85,20 @@ def test_rollout_matches_plain_python_oracle(driver, rng):
     assert 0 < fast["collision"].sum() < len(X)
 
 
+@pytest.mark.parametrize("driver", DRIVERS)
+def test_the_plain_cut_in_matches_the_oracle_without_the_ramp(driver, rng):
+    """The cut-in of scenario.md with every built-in driver against the oracle run from the nominal start (the FSM
+    has its own oracle too, tests/spec_oracle.py)."""
+    X = random_cutins(rng, 200)
+    fast = envs.rollout(X, scenario="cut-in", controller=driver)
+    for i, params in enumerate(X):
+        ref = cut_in_jrc_oracle.cut_in_jrc(params, r157_oracle.Driver(driver, cut_in=True), ramped=False)
+        assert ref["ramp"] == 0 and fast["collision"][i] == ref["collision"], params
+        np.testing.assert_allclose(fast["min_ttc"][i], ref["min_ttc"], rtol=1e-9, atol=1e-12)
+        np.testing.assert_allclose(fast["impact_speed"][i], ref["impact_speed"], rtol=1e-9, atol=1e-12)
+    assert 0 < fast["collision"].sum() < len(X)
+
+
 def test_early_termination_is_outcome_neutral_and_highway_env_sees_the_same_collisions(rng):
     X = random_cutins(rng, 300)
     for driver in DRIVERS:
@@ -136,6 +150,8 @@ def test_drivers_that_wait_for_the_lane_entry_see_the_cut_in(rng):
         ours = envs.rollout(X, scenario="cut-in", controller=driver)
         assert np.array_equal(jrc_loop["collision"], ours["collision"]), driver
         np.testing.assert_allclose(jrc_loop["impact_speed"], ours["impact_speed"], atol=1e-9)
+        # the same min TTC, up to the rounding of the ramp's summed positions (measured: at most 3e-10 s)
+        np.testing.assert_allclose(jrc_loop["min_ttc"], ours["min_ttc"], rtol=1e-9, atol=1e-9)
     differ = [np.sum(envs.rollout(X, scenario=SCENARIO, controller=d)["collision"]
                      != envs.rollout(X, scenario="cut-in", controller=d)["collision"]) for d in ("fsm", "rss")]
     assert min(differ) > 0
