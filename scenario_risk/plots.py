@@ -244,7 +244,7 @@ def _impact_speeds(ax, speeds: np.ndarray, final_only: bool, struck: str) -> Non
                  + (f";\n{below} below 0: the {struck} was the faster" if below else ""), fontsize=9)
     if below:
         ax.axvline(0.0, color="0.4", lw=0.8)
-    ax.set_xlabel(f"impact speed = ego speed - speed of the {struck}\nat the first contact [m/s]")
+    ax.set_xlabel(f"impact speed = ego speed - speed of the\n{struck} at the first contact [m/s]")
     ax.set_ylabel("collisions")
 
 

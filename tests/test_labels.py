@@ -47,7 +47,7 @@ def test_the_scenarios_name_their_own_other_vehicle():
     assert get_scenario("lead-braking").perceived == "lead vehicle" == get_scenario("lead-braking").struck
     cut_out = get_scenario("cut-out")
     assert cut_out.other_vehicles == ("cut-out vehicle", "stationary vehicle")
-    assert "cut-out vehicle" in cut_out.struck and "stationary vehicle" in cut_out.struck
+    assert cut_out.struck == "vehicle struck (cut-out or stationary)"
     assert get_scenario("lead-braking").axis_label("gap") == "initial gap: lead's rear to ego's front [m]"
     assert get_scenario("lead-braking").axis_label("deceleration").endswith("[m/s^2]")
 

@@ -2,7 +2,7 @@
 
     from envs.scenarios import get_scenario, SCENARIOS
     spec = get_scenario("cut-out")        # .param_names, .units, .validate(X), .is_valid(X), .env_id, ...
-    spec.axis_label("gap")                # 'initial gap: cut-out vehicle's rear to ego's front [m]'
+    spec.axis_label("gap")                # "initial gap: cut-out's rear to ego's front [m]"
 
 A scenario module holds its parameter names, units and valid set, the initial state, the other vehicles' motion,
 what the ego perceives and the outcome records, as compiled functions on one state row (reset_run, step_run,
@@ -61,7 +61,7 @@ class Scenario:
         """The vehicle an impact speed (ego speed minus its speed at the first contact) is measured against."""
         if len(self.other_vehicles) == 1:
             return self.other_vehicles[0]
-        return "struck vehicle (" + " or ".join(self.other_vehicles) + ")"
+        return "vehicle struck (" + " or ".join(n.removesuffix(" vehicle") for n in self.other_vehicles) + ")"
 
     @property
     def kernel(self) -> ModuleType:
@@ -92,9 +92,8 @@ SCENARIOS: dict[str, Scenario] = {
         ("ego_speed", "gap", "lateral_speed", "obstacle_distance"), ("m/s", "m", "m/s", "m"), 1,
         "the lead leaves the ego lane and reveals a stationary vehicle",
         "envs.cut_out:CutOutEnv", "envs.scenario_vector:CutOutVectorEnv",
-        param_labels=("initial ego speed", "initial gap: cut-out vehicle's rear to ego's front",
-                      "lateral speed of the cut-out vehicle",
-                      "distance: cut-out vehicle's front to stationary vehicle's rear"),
+        param_labels=("initial ego speed", "initial gap: cut-out's rear to ego's front",
+                      "lateral speed of the cut-out vehicle", "distance: cut-out's front to stationary vehicle's rear"),
         other_vehicles=("cut-out vehicle", "stationary vehicle"),
     ),
     "lead-braking": Scenario(
