@@ -1,22 +1,35 @@
-"""Critical cut-ins out to other simulators: OpenSCENARIO 1.x files on an OpenDRIVE road (`scenario-risk export`).
+"""Critical runs out to other simulators: OpenSCENARIO 1.x files on an OpenDRIVE road (`scenario-risk export`).
 
-From the runs table of `scenario-risk assess --out` (runs.parquet), the N most critical runs (collisions by impact
-speed, then smallest min TTC: `scenario_risk.sampling.criticality_order`), or every collision, become one .xosc file
-each, written with the `scenariogeneration` package, on one shared straight two-lane road `road.xodr`, with an index
-table `index.csv` (case -> parameters -> outcome -> file).
+From the runs table of `scenario-risk assess --out` (runs.parquet) of the cut-in, the lead-braking or the cut-out,
+the N most critical runs (collisions by impact speed, then smallest min TTC: `scenario_risk.sampling
+.criticality_order`), or every collision, become one .xosc file each, written with the `scenariogeneration`
+package, on one shared straight two-lane road `road.xodr`, with an index table `index.csv` (case -> parameters ->
+outcome -> file). The scenario is told by the table's parameter columns (envs.scenarios).
 
-What a file encodes (scenario.md's geometry): both vehicles 4.3 m x 1.9 m, their reference point the box centre;
-the ego on the centre of the right lane (OpenDRIVE lane -2, world y = EGO_Y_M), at x = EGO_X_M, with speed
-`ego_speed`; the cut-in vehicle on the centre of the lane to its left (lane -1, 3.5 m further left), its rear
-`distance` ahead of the ego's front, with the constant speed `cutin_speed`, changing into the ego lane from t = 0
-with a linear lane change (constant lateral speed `lateral_speed`) that lasts 3.5 m / `lateral_speed`; the run
-stops at 35 s. What it cannot encode: the system under test. The ego has no controller in the file (the FSM, or
-your ADS, is what you attach in your simulator); without one most simulators hold its initial speed.
+What a file encodes (the scenario modules' geometry, scenario.md for the cut-in): every vehicle 4.3 m x 1.9 m, its
+reference point the box centre; the ego on the centre of the left lane (OpenDRIVE lane -1, world y = EGO_Y_M),
+at x = EGO_X_M, with its initial speed; the adjacent lane is the one on its right (lane -2, 3.5 m further right),
+as in the envs (the other lane's y = +3.5 m is highway-env's lane 1, to the right of the driving direction) and
+their pictures. All scripted motion starts at t = 0 and the run stops at 35 s.
+
+- cut-in: the cut-in vehicle on the adjacent lane centre, its rear `distance` ahead of the ego's front, at the
+  constant `cutin_speed`, changing into the ego lane with a linear lane change (constant lateral speed
+  `lateral_speed`) that lasts 3.5 m / `lateral_speed`;
+- lead-braking: the lead in the ego lane `gap` ahead at the ego's speed, braking at the constant `deceleration`
+  (a linear speed change at that rate) to max(ego_speed - speed_drop, 0), then holding its speed;
+- cut-out: the lead in the ego lane `gap` ahead at the ego's speed, leaving for the adjacent lane with a linear
+  lane change that lasts 3.5 m / `lateral_speed`; a stationary vehicle in the ego lane `obstacle_distance` beyond
+  the lead's front. (The env stops the lead dead where it hits the stationary vehicle; in the file that is the
+  simulator's collision to handle.)
+
+What it cannot encode: the system under test. The ego has no controller in the file (the FSM, or your ADS, is
+what you attach in your simulator); without one most simulators hold its initial speed.
 """
 
 from __future__ import annotations
 
 import contextlib
+import json
 import os
 import shutil
 import tempfile
@@ -26,25 +39,45 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from envs.params import PARAM_NAMES
 from envs.physics import DT_S, HORIZON_STEPS, LANE_WIDTH_M, LENGTH_M, WIDTH_M
+from envs.scenarios import get_scenario
 from scenario_risk import sampling
 from scenario_risk.data.writing import check_output_folder as writable_folder
 from scenario_risk.errors import InputError
 
 FORMATS = ("openscenario",)
+SCENARIOS = ("cut-in", "lead-braking", "cut-out")
+"""The scenarios export writes (the cut-in of the JRC's reference loop, cut-in-jrc, ramps its lateral speed up
+before the nominal start: no linear lane change holds it)."""
 HEIGHT_M = 1.5  # of the boxes, for 3-D viewers only (the scenario is planar)
 HORIZON_S = HORIZON_STEPS * DT_S
 EGO_X_M = 50.0  # the ego's start on the road [m]: room behind it for a viewer
-EGO_LANE, CUTIN_LANE = -2, -1  # OpenDRIVE lane ids: right lanes of a road driven in +s
-EGO_Y_M = -1.5 * LANE_WIDTH_M  # centre of lane -2 [m]
-CUTIN_Y_M = EGO_Y_M + LANE_WIDTH_M  # centre of lane -1 [m]
-ROAD_FILE, INDEX_FILE = "road.xodr", "index.csv"
-RUN_COLUMNS = (*PARAM_NAMES, "collision", "min_ttc", "impact_speed")
+EGO_LANE, ADJACENT_LANE = -1, -2  # OpenDRIVE lane ids of a road driven in +s: the ego's, and the one on its right
+EGO_Y_M = -0.5 * LANE_WIDTH_M  # centre of lane -1 [m]
+ADJACENT_Y_M = EGO_Y_M - LANE_WIDTH_M  # centre of lane -2 [m]: the envs' y = +3.5 m, the ego's right
+CUTIN_LANE, CUTIN_Y_M = ADJACENT_LANE, ADJACENT_Y_M  # where the cut-in vehicle starts
+ROAD_FILE, INDEX_FILE, SUMMARY_FILE = "road.xodr", "index.csv", "summary.json"
+OUTCOMES = ("collision", "min_ttc", "impact_speed")
+RUN_COLUMNS = (*get_scenario("cut-in").param_names, *OUTCOMES)  # a cut-in runs table's
+ACTORS = {"cut-in": ("CutIn",), "lead-braking": ("Lead",), "cut-out": ("Lead", "Obstacle")}
+"""The entities beside the Ego in each scenario's files."""
+
+
+def _param_names(scenario: str) -> tuple[str, ...]:
+    return get_scenario(scenario).param_names
 
 
 def read_runs(path: str | os.PathLike) -> pd.DataFrame:
     """The runs table of `assess --out` (runs.parquet), checked: InputError naming the file and what is wrong."""
+    return read_assessment(path)[0]
+
+
+def read_assessment(path: str | os.PathLike) -> tuple[pd.DataFrame, str, str]:
+    """(runs, scenario, system under test in words) of `assess --out`'s runs.parquet, checked (InputError naming
+    the file and what is wrong, or the scenario export does not write).
+
+    The summary.json beside it, where there is one, names the scenario (the cut-in-jrc has the cut-in's columns),
+    the system and a fixed lateral speed (`assess --lateral-speed V`: the column is added, V for every run)."""
     path = Path(path)
     if not path.is_file():
         raise InputError(f"{path}: no such file (expected runs.parquet from scenario-risk assess --out)")
@@ -52,21 +85,54 @@ def read_runs(path: str | os.PathLike) -> pd.DataFrame:
         runs = pd.read_parquet(path)
     except Exception as exc:  # pyarrow raises several types for a file that is not Parquet
         raise InputError(f"{path}: cannot read as Parquet: {str(exc).splitlines()[0] if str(exc) else type(exc).__name__}") from None
-    check_runs(runs, str(path))
-    return runs
+    summary = _summary_beside(path)
+    told = summary.get("scenario")
+    fixed = summary.get("lateral_speed")
+    if (told == "cut-in" and isinstance(fixed, (int, float)) and "lateral_speed" not in runs.columns
+            and "distance" in runs.columns):
+        runs.insert(list(runs.columns).index("distance"), "lateral_speed", float(fixed))
+    # the summary's word where the columns cannot tell (the cut-in-jrc's are the cut-in's), else the columns'
+    scenario = runs_scenario(runs, str(path), told if told == "cut-in-jrc" else None)
+    return runs, scenario, system_name(summary)
+
+
+def _summary_beside(runs_path: Path) -> dict:
+    """The summary.json that `assess --out` wrote beside runs.parquet; {} where there is none or it is unreadable."""
+    try:
+        summary = json.loads(runs_path.with_name(SUMMARY_FILE).read_text(encoding="utf-8"))
+    except (OSError, ValueError):
+        return {}
+    return summary if isinstance(summary, dict) else {}
+
+
+def runs_scenario(runs: pd.DataFrame, source: str = "runs", scenario: str | None = None) -> str:
+    """The scenario whose runs table `runs` is (its parameter columns; `scenario` when told), checked.
+
+    InputError unless runs has that scenario's parameter and outcome columns, at least one row and finite
+    parameters, and the scenario is one export writes (SCENARIOS)."""
+    if scenario is not None and scenario not in SCENARIOS:
+        raise InputError(f"export writes OpenSCENARIO for the {', '.join(SCENARIOS)} scenarios; this runs table is "
+                         f"of scenario {scenario!r}")
+    candidates = SCENARIOS if scenario is None else (scenario,)
+    found = next((s for s in candidates if all(c in runs.columns for c in _param_names(s))), None)
+    if found is None:
+        expected = "; ".join(f"{s}: {', '.join(_param_names(s))}" for s in candidates)
+        raise InputError(f"{source}: not a runs table of scenario-risk assess (no scenario's parameter columns: "
+                         f"{expected}; found {', '.join(map(str, runs.columns[:12])) or 'none'})")
+    missing = [c for c in OUTCOMES if c not in runs.columns]
+    if missing:
+        raise InputError(f"{source}: not a runs table of scenario-risk assess (missing column {', '.join(missing)}; "
+                         f"found {', '.join(map(str, runs.columns[:12])) or 'none'})")
+    if len(runs) == 0:
+        raise InputError(f"{source}: the runs table has no rows")
+    if not np.isfinite(runs[list(_param_names(found))].to_numpy(dtype=float)).all():
+        raise InputError(f"{source}: the runs table has non-finite parameters")
+    return found
 
 
 def check_runs(runs: pd.DataFrame, source: str = "runs") -> None:
-    """InputError unless runs has the cut-in parameter and outcome columns, at least one row, finite parameters."""
-    missing = [c for c in RUN_COLUMNS if c not in runs.columns]
-    if missing:
-        raise InputError(f"{source}: not a runs table of scenario-risk assess (missing column "
-                         f"{', '.join(missing)}; found {', '.join(map(str, runs.columns[:10])) or 'none'})")
-    if len(runs) == 0:
-        raise InputError(f"{source}: the runs table has no rows")
-    X = runs[list(PARAM_NAMES)].to_numpy(dtype=float)
-    if not np.isfinite(X).all():
-        raise InputError(f"{source}: the runs table has non-finite parameters")
+    """InputError unless runs is a runs table of a scenario export writes (see runs_scenario)."""
+    runs_scenario(runs, source)
 
 
 DEFAULT_TOP = 10
@@ -98,10 +164,14 @@ def critical_cases(runs: pd.DataFrame, top: int | None = None, collisions: bool 
     return cases.reset_index(drop=True)
 
 
-def road_length_m(cases: pd.DataFrame) -> float:
+def road_length_m(cases: pd.DataFrame, scenario: str = "cut-in") -> float:
     """A road long enough for every case for the whole horizon [m], rounded up to 100 m."""
-    speed = float(np.max(cases[["ego_speed", "cutin_speed"]].to_numpy()))
-    reach = EGO_X_M + float(cases["distance"].max()) + LENGTH_M + speed * HORIZON_S + 200.0
+    reach = 0.0
+    for record in cases.to_dict("records"):
+        state = initial_states(scenario, record)
+        start = max(v for k, v in state.items() if k.endswith("_x"))
+        speed = max(v for k, v in state.items() if k.endswith("_speed"))
+        reach = max(reach, start + LENGTH_M + speed * HORIZON_S + 200.0)
     return float(np.ceil(reach / 100.0) * 100.0)
 
 
@@ -110,14 +180,14 @@ def road(length_m: float):
     from scenariogeneration import xodr
 
     r = xodr.create_road(xodr.Line(length_m), id=0, left_lanes=0, right_lanes=2, lane_width=LANE_WIDTH_M)
-    odr = xodr.OpenDrive("cut_in_road")
+    odr = xodr.OpenDrive("scenario_risk_road")
     odr.add_road(r)
     odr.adjust_roads_and_lanes()
     return odr
 
 
 def initial_state(ego_speed: float, cutin_speed: float, lateral_speed: float, distance: float) -> dict:
-    """World positions [m], speeds [m/s] and the lane change duration [s] of one case (scenario.md's t = 0)."""
+    """World positions [m], speeds [m/s] and the lane change duration [s] of one cut-in (scenario.md's t = 0)."""
     return {
         "ego_x": EGO_X_M, "ego_y": EGO_Y_M, "ego_speed": float(ego_speed),
         "cutin_x": EGO_X_M + float(distance) + LENGTH_M, "cutin_y": CUTIN_Y_M, "cutin_speed": float(cutin_speed),
@@ -125,70 +195,136 @@ def initial_state(ego_speed: float, cutin_speed: float, lateral_speed: float, di
     }  # fmt: skip
 
 
-def scenario(case: dict, road_file: str = ROAD_FILE):
-    """One cut-in as a scenariogeneration `xosc.Scenario`: case holds the four parameters (and optionally the
-    outcome, which goes into the file's description)."""
+def initial_states(scenario: str, case: dict) -> dict:
+    """World positions [m] and speeds [m/s] of every vehicle at t = 0 and the scripted motion's numbers (lane
+    change duration [s], target speed [m/s], deceleration [m/s^2]) of one case of `scenario` (its parameters)."""
+    if scenario == "cut-in":
+        return initial_state(*(case[p] for p in _param_names("cut-in")))
+    v0, gap = float(case["ego_speed"]), float(case["gap"])
+    lead_x = EGO_X_M + gap + LENGTH_M  # the lead's rear `gap` ahead of the ego's front
+    state = {"ego_x": EGO_X_M, "ego_y": EGO_Y_M, "ego_speed": v0, "lead_x": lead_x, "lead_y": EGO_Y_M, "lead_speed": v0}
+    if scenario == "lead-braking":
+        state["lead_target_speed"] = max(v0 - float(case["speed_drop"]), 0.0)
+        state["lead_deceleration"] = float(case["deceleration"])
+        return state
+    state.update(obstacle_x=lead_x + float(case["obstacle_distance"]) + LENGTH_M, obstacle_y=EGO_Y_M,
+                 obstacle_speed=0.0, lane_change_s=LANE_WIDTH_M / float(case["lateral_speed"]))
+    return state
+
+
+def _at_t0(name: str):
+    """A trigger that fires at t = 0."""
     from scenariogeneration import xosc
 
-    s = initial_state(*(case[p] for p in PARAM_NAMES))
+    return xosc.ValueTrigger(name, 0.0, xosc.ConditionEdge.none,
+                             xosc.SimulationTimeCondition(0.0, xosc.Rule.greaterOrEqual))
+
+
+def _group(actor: str, event_name: str, action_name: str, action):
+    """A maneuver group: `actor` does `action` from t = 0."""
+    from scenariogeneration import xosc
+
+    event = xosc.Event(event_name, xosc.Priority.override)
+    event.add_trigger(_at_t0(f"{event_name}_start"))
+    event.add_action(action_name, action)
+    maneuver = xosc.Maneuver(f"{event_name}_maneuver")
+    maneuver.add_event(event)
+    group = xosc.ManeuverGroup(f"{event_name}_group")
+    group.add_actor(actor)
+    group.add_maneuver(maneuver)
+    return group
+
+
+def _lane_change(target_lane: int, duration_s: float):
+    from scenariogeneration import xosc
+
+    return xosc.AbsoluteLaneChangeAction(
+        target_lane, xosc.TransitionDynamics(xosc.DynamicsShapes.linear, xosc.DynamicsDimension.time, duration_s))
+
+
+def _motion(scenario: str, s: dict) -> list:
+    """The maneuver groups of a scenario's scripted vehicles."""
+    from scenariogeneration import xosc
+
+    if scenario == "cut-in":
+        return [_group("CutIn", "cut_in_lane_change", "cut_in_constant_lateral_speed",
+                       _lane_change(EGO_LANE, s["lane_change_s"]))]
+    if scenario == "lead-braking":
+        braking = xosc.AbsoluteSpeedAction(s["lead_target_speed"], xosc.TransitionDynamics(
+            xosc.DynamicsShapes.linear, xosc.DynamicsDimension.rate, s["lead_deceleration"]))
+        return [_group("Lead", "lead_braking", "lead_constant_deceleration", braking)]
+    return [_group("Lead", "cut_out_lane_change", "cut_out_constant_lateral_speed",
+                   _lane_change(ADJACENT_LANE, s["lane_change_s"]))]
+
+
+def scenario(case: dict, road_file: str = ROAD_FILE, of: str = "cut-in", system: str = "the FSM"):
+    """One case of scenario `of` as a scenariogeneration `xosc.Scenario`: case holds the scenario's parameters
+    (and optionally the outcome with `system`, which go into the file's description)."""
+    from scenariogeneration import xosc
+
+    names = _param_names(of)
+    s = initial_states(of, case)
     bbox = xosc.BoundingBox(WIDTH_M, LENGTH_M, HEIGHT_M, 0.0, 0.0, HEIGHT_M / 2)  # reference point: box centre
     axle_f = xosc.Axle(0.5, 0.65, 1.6, 1.3, 0.33)
     axle_r = xosc.Axle(0.0, 0.65, 1.6, -1.3, 0.33)
     entities = xosc.Entities()
-    for name in ("Ego", "CutIn"):
-        vehicle = xosc.Vehicle(f"{name}_car", xosc.VehicleCategory.car, bbox, axle_f, axle_r, 70.0, 10.0, 10.0)
-        entities.add_scenario_object(name, vehicle)
-
     init = xosc.Init()
     step = xosc.TransitionDynamics(xosc.DynamicsShapes.step, xosc.DynamicsDimension.time, 0.0)
-    init.add_init_action("Ego", xosc.TeleportAction(xosc.WorldPosition(s["ego_x"], s["ego_y"], 0.0, 0.0)))
-    init.add_init_action("Ego", xosc.AbsoluteSpeedAction(s["ego_speed"], step))
-    init.add_init_action("CutIn", xosc.TeleportAction(xosc.WorldPosition(s["cutin_x"], s["cutin_y"], 0.0, 0.0)))
-    init.add_init_action("CutIn", xosc.AbsoluteSpeedAction(s["cutin_speed"], step))
+    for name in ("Ego", *ACTORS[of]):
+        vehicle = xosc.Vehicle(f"{name}_car", xosc.VehicleCategory.car, bbox, axle_f, axle_r, 70.0, 10.0, 10.0)
+        entities.add_scenario_object(name, vehicle)
+        key = name.lower()
+        init.add_init_action(name, xosc.TeleportAction(xosc.WorldPosition(s[f"{key}_x"], s[f"{key}_y"], 0.0, 0.0)))
+        init.add_init_action(name, xosc.AbsoluteSpeedAction(s[f"{key}_speed"], step))
 
-    start = xosc.ValueTrigger("cut_in_start", 0.0, xosc.ConditionEdge.none,
-                              xosc.SimulationTimeCondition(0.0, xosc.Rule.greaterOrEqual))
-    lane_change = xosc.AbsoluteLaneChangeAction(
-        EGO_LANE, xosc.TransitionDynamics(xosc.DynamicsShapes.linear, xosc.DynamicsDimension.time, s["lane_change_s"]))
-    event = xosc.Event("cut_in_lane_change", xosc.Priority.override)
-    event.add_trigger(start)
-    event.add_action("cut_in_constant_lateral_speed", lane_change)
-    maneuver = xosc.Maneuver("cut_in_maneuver")
-    maneuver.add_event(event)
-    group = xosc.ManeuverGroup("cut_in_group")
-    group.add_actor("CutIn")
-    group.add_maneuver(maneuver)
-    act = xosc.Act("cut_in_act", xosc.ValueTrigger("act_start", 0.0, xosc.ConditionEdge.none,
-                                                   xosc.SimulationTimeCondition(0.0, xosc.Rule.greaterOrEqual)))
-    act.add_maneuver_group(group)
-    story = xosc.Story("cut_in_story")
+    tag = of.replace("-", "_")
+    act = xosc.Act(f"{tag}_act", _at_t0("act_start"))
+    for group in _motion(of, s):
+        act.add_maneuver_group(group)
+    story = xosc.Story(f"{tag}_story")
     story.add_act(act)
     stop = xosc.ValueTrigger("horizon", 0.0, xosc.ConditionEdge.rising,
                              xosc.SimulationTimeCondition(HORIZON_S, xosc.Rule.greaterThan), "stop")
     board = xosc.StoryBoard(init, stop)
     board.add_story(story)
 
-    params = ", ".join(f"{p} {float(case[p]):.6g}" for p in PARAM_NAMES)
+    params = ", ".join(f"{p} {float(case[p]):.6g}" for p in names)
     outcome = ""
     if "collision" in case:
-        outcome = (f"; with the FSM: collision {'yes' if case['collision'] else 'no'}, impact speed "
+        outcome = (f"; with {system}: collision {'yes' if case['collision'] else 'no'}, impact speed "
                    f"{float(case.get('impact_speed', 0.0)):.3f} m/s, min TTC {float(case.get('min_ttc', np.inf)):.3f} s")
-    description = (f"scenario-risk cut-in case {case.get('case', '')}: {params} (SI units){outcome}. The ego is "
+    description = (f"scenario-risk {of} case {case.get('case', '')}: {params} (SI units){outcome}. The ego is "
                    "the system under test: attach your controller to entity Ego.")
     return xosc.Scenario(description, "scenario-risk", xosc.ParameterDeclarations(), entities, board,
                          xosc.RoadNetwork(roadfile=road_file), xosc.Catalog())
 
 
+_xosc_scenario = scenario  # export_openscenario's argument `scenario` is the scenario's name
+
+
+def system_name(summary: dict) -> str:
+    """The system under test of an assessment summary in words: 'the FSM', 'the rss driver', 'the policy m:A'."""
+    policy, driver = summary.get("policy"), summary.get("driver")
+    if not isinstance(policy, str) or policy in ("", "fsm"):
+        return "the FSM" if driver in (None, "fsm") else f"the {driver} driver"
+    return f"the {policy} driver" if driver == policy else f"the policy {policy}"
+
+
 def export_openscenario(runs: pd.DataFrame, out: str | os.PathLike, top: int | None = None,
-                        collisions: bool = False) -> pd.DataFrame:
+                        collisions: bool = False, scenario: str | None = None,
+                        system: str = "the FSM") -> pd.DataFrame:
     """Write the critical cases of `runs` (see `critical_cases`) to folder `out` (created; whole or not at all)
     and return the index.
 
-    Files: case_001.xosc ... (one per case), road.xodr (shared), index.csv (case, file, the four parameters, the
-    initial world positions, the lane change duration, the run's stage, outcome and weight).
+    scenario: whose runs they are (default: told by the parameter columns); system: the system under test that
+    produced the outcomes, for the files' descriptions. Files: case_001.xosc ... (one per case), road.xodr
+    (shared), index.csv (case, file, scenario, the parameters, the initial world positions and speeds, the
+    scripted motion's numbers, the run's stage, outcome and weight).
     """
     out = Path(out)
     check_output_folder(out)
+    kind = runs_scenario(runs, scenario=scenario)
+    names = _param_names(kind)
     cases = critical_cases(runs, top, collisions)
     if cases.empty:
         raise InputError("the runs table has no collision to export (nothing written); use --top N instead")
@@ -198,13 +334,13 @@ def export_openscenario(runs: pd.DataFrame, out: str | os.PathLike, top: int | N
     base = next(a for a in [out.absolute(), *out.absolute().parents] if a.exists())
     tmp = Path(tempfile.mkdtemp(prefix=f".{out.name}.", suffix=".tmp", dir=base))
     try:
-        road(road_length_m(cases)).write_xml(str(tmp / ROAD_FILE))
+        road(road_length_m(cases, kind)).write_xml(str(tmp / ROAD_FILE))
         for record in cases.to_dict("records"):
             name = f"case_{record['case']:0{width}d}.xosc"
-            scenario(record).write_xml(str(tmp / name))
-            state = initial_state(*(record[p] for p in PARAM_NAMES))
-            row = {"case": record["case"], "file": name, "road": ROAD_FILE, **{p: record[p] for p in PARAM_NAMES},
-                   **{k: v for k, v in state.items() if k not in PARAM_NAMES}}
+            _xosc_scenario(record, of=kind, system=system).write_xml(str(tmp / name))
+            state = initial_states(kind, record)
+            row = {"case": record["case"], "file": name, "road": ROAD_FILE, "scenario": kind,
+                   **{p: record[p] for p in names}, **{k: v for k, v in state.items() if k not in names}}
             for extra in ("collision", "impact_speed", "min_ttc", "stage", "weight", "run"):
                 if extra in record:
                     row[extra] = record[extra]
@@ -220,6 +356,7 @@ def export_openscenario(runs: pd.DataFrame, out: str | os.PathLike, top: int | N
 
 def check_output_folder(out: Path) -> None:
     """InputError unless out is a folder that can be created or written into (checked before any work)."""
+    out = Path(out)
     writable_folder(out)
     if any(out.glob("case_*.xosc")):
         raise InputError(f"--out {out}: already holds exported cases; choose an empty or new folder")

@@ -1,4 +1,4 @@
-"""`scenario-risk export`: the most critical cut-ins of an assessment as OpenSCENARIO files for other simulators."""
+"""`scenario-risk export`: the most critical runs of an assessment as OpenSCENARIO files for other simulators."""
 
 from __future__ import annotations
 
@@ -15,8 +15,11 @@ def register(subparsers) -> None:
         help="write the most critical runs of an assessment as OpenSCENARIO 1.x files (with an OpenDRIVE road)",
         description="Take the runs table of `scenario-risk assess --out DIR` (DIR/runs.parquet), order its runs by "
         "criticality (collisions by impact speed, then smallest min TTC) and write the top N (or every collision) "
-        "as one OpenSCENARIO .xosc file each, on a shared OpenDRIVE road, with an index table index.csv. The ego "
-        "is the system under test: the files hold no controller for it.",
+        "as one OpenSCENARIO .xosc file each, on a shared OpenDRIVE road, with an index table index.csv. Scenarios: "
+        "the cut-in (the other vehicle changes from the lane on the ego's right into the ego lane), the lead-braking "
+        "(the lead brakes at a constant deceleration) and the cut-out (the lead leaves for the right lane and "
+        "reveals a stationary vehicle), told by the table's columns; not the cut-in-jrc, whose lateral speed ramp "
+        "no lane change holds. The ego is the system under test: the files hold no controller for it.",
     )
     p.add_argument("--from", dest="runs", type=Path, required=True, metavar="RUNS.parquet",
                    help="runs table written by scenario-risk assess --out")
@@ -30,12 +33,13 @@ def register(subparsers) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from scenario_risk.export import check_output_folder, export_openscenario, read_runs
+    from scenario_risk.export import check_output_folder, export_openscenario, read_assessment
 
     check_output_folder(args.out)  # before reading anything
-    runs = read_runs(args.runs)
-    index = export_openscenario(runs, args.out, top=args.top, collisions=args.collisions)
+    runs, scenario, system = read_assessment(args.runs)
+    index = export_openscenario(runs, args.out, top=args.top, collisions=args.collisions, scenario=scenario,
+                                system=system)
     n_coll = int(index["collision"].sum()) if "collision" in index else 0
-    print(f"wrote {len(index)} case(s) ({n_coll} collisions) of {len(runs)} runs to {args.out}: "
+    print(f"wrote {len(index)} case(s) ({n_coll} collisions) of {len(runs)} {scenario} runs to {args.out}: "
           f"{index['file'].iloc[0]} ... {index['file'].iloc[-1]}, road.xodr, index.csv", file=sys.stderr)
     return 0
