@@ -41,12 +41,15 @@ def register(subparsers) -> None:
 
     p = subparsers.add_parser(
         "assess",
-        help="fit a density on a scenario's data and estimate P(collision) of a driver (crude MC + importance "
-             "sampling); the cut-in and the FSM by default",
-        description="Fit an exposure density (KDE or normalizing flow) on a parameter table of one scenario (the "
-        "cut-in, cut-out or lead-vehicle braking; the bundled synthetic set of that scenario by default), simulate "
-        "a driver (the FSM by default, another built-in driver, or your own policy) over it with crude Monte Carlo "
-        "and importance sampling, and report the collision probability per event with its uncertainty.",
+        help="estimate P(collision) per event of a driver in the world a scenario's data came from (the smoothed "
+             "estimate; --density kde|nf: the paper's fitted densities); the cut-in and the FSM by default",
+        description="Estimate the collision probability per event of a driver (the FSM by default, another built-in "
+        "driver, or your own policy) in one scenario (the cut-in, cut-out or lead-vehicle braking), from a parameter "
+        "table of that scenario (its bundled synthetic set by default). By default (--density smoothed) the answer "
+        "is about the world the data came from: each data point's kernel neighbourhood simulated at two bandwidths "
+        "and extrapolated to zero, one interval for the data and the simulation together. --density kde|nf fits "
+        "the paper's exposure density and estimates P under it by crude Monte Carlo and importance sampling. "
+        "Beside either, the data points simulated themselves (k of n collide).",
     )
     p.add_argument("--scenario", choices=tuple(SCENARIOS), default="cut-in",
                    help="the scenario: its parameters, simulation and bundled data (default cut-in)")
@@ -399,7 +402,7 @@ def _text(est, summary: dict, args) -> str:
              f"scenario: {scenario}; system under test: {summary['policy']}",
              est.summary(per=per),
              f"  no interval here holds the choice of density estimator ({args.density}): another estimator fitted "
-             "on the same data can differ by more (see the README's study)"]
+             "on the same data can differ by more (docs/study.md)"]
     if "true_probability" in summary:
         lines.append(f"  true P of the synthetic world behind the bundled data ({summary['policy']}): "
                      f"{summary['true_probability']:.4g} (std. error {summary['true_std_error']:.2g}); the estimate "

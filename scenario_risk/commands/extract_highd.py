@@ -24,7 +24,7 @@ def _speed(text: str) -> float:
 
 def register(subparsers) -> None:
     parser = subparsers.add_parser(
-        "extract-highd", help="extract cut-ins (data.md's rule), cut-outs or lead-braking events (README's rules) "
+        "extract-highd", help="extract cut-ins (data.md's rule), cut-outs or lead-braking events (docs/data.md's rules) "
         "from a highD data folder into a parameter table"
     )  # fmt: skip
     parser.add_argument("dir", type=Path, help="highD data folder with XX_recordingMeta/tracksMeta/tracks.csv")

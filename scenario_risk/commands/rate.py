@@ -51,7 +51,7 @@ def register(subparsers) -> None:
                    help="by default, also the totals corrected for the KDE's smoothing bias (smoothed bootstrap, "
                         "second order, its variance bootstrapped through a third smoothing: 3 x --smoothed more KDE "
                         "fits), whose interval is the validated one; --no-bias-aware skips them and leaves the plain "
-                        "interval alone, which misses the KDE's smoothing bias (see the README)")
+                        "interval alone, which misses the KDE's smoothing bias (docs/rate.md)")
     p.add_argument("--smoothed", type=whole_number(2), default=6, metavar="B",
                    help="smoothed-bootstrap refits for the bias-aware total (default 6)")
     p.add_argument("--smoothed-total", action=argparse.BooleanOptionalAction, default=True,

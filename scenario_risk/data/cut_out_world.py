@@ -12,7 +12,7 @@ so ego_speed = e^z, gap = e^(z + s), lateral_speed = e^u, obstacle_distance = e^
 positive and finite, inside the valid set (all > 0), nothing truncated. The map is triangular in this order;
 log|det dZ/dx| = -log(ego_speed gap lateral_speed obstacle_distance).
 
-Sources and assumptions (README, "Exposure worlds of the R157 scenarios"):
+Sources and assumptions (docs/scenarios.md, "Exposure worlds of the R157 scenarios"):
 - Ego speed and time headway: as the lead-braking world (scenario_risk.data.lead_braking_world; motorway car
   following, lognormal-like headways, Vogel 2003 and highD fits).
 - Lateral speed: lane changes on motorways move at about 0.2-1.8 m/s, median 0.6-0.7 m/s (data.md; the cut-in
@@ -23,7 +23,7 @@ Sources and assumptions (README, "Exposure worlds of the R157 scenarios"):
   more slowly (a driver who needs longer to clear starts sooner: the slope -0.8 on u), with a heavier tail towards
   late lane changes: e^q has median 6.1 s, p5 2.05 s, and is under 3 s in 13 % of the draws. The obstacle
   distance has median 148 m (p5 47 m); the JRC sweep (2-147 m) covers the closer half, where the risk is: the
-  collision probabilities hang mostly on the late tail (README).
+  collision probabilities hang mostly on the late tail (docs/scenarios.md).
 """
 
 from __future__ import annotations

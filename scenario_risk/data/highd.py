@@ -8,7 +8,7 @@ lateral_speed = |y(t5) - y(t1)| / (t5 - t1) of its centre; distance = bumper gap
 minus front of the ego along the driving direction). Boxes: x, y are the upper-left corner, width is the length
 along x, height the width along y; drivingDirection 1 drives towards -x, 2 towards +x.
 
-The R157 scenarios have their own rules, in their own modules (README, "Data", highD): lead-vehicle braking in
+The R157 scenarios have their own rules, in their own modules (docs/data.md): lead-vehicle braking in
 scenario_risk.data.highd_lead_braking, cut-outs in scenario_risk.data.highd_cut_out; `extract_highd(folder,
 scenario=...)` picks one.
 """

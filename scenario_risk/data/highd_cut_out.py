@@ -1,6 +1,6 @@
 """Cut-outs of a highD recording, as parameters of the cut-out scenario.
 
-Rule (README, "Data", highD; the cut-in rule's manoeuvre seen from the vehicle behind in the lane it leaves):
+Rule (docs/data.md, the lead-braking and cut-out extraction rules; the cut-in rule's manoeuvre seen from the vehicle behind in the lane it leaves):
 
 1. The lead changes lane exactly once in its track; t3 = the frame its laneId changes; t1 = the last frame before
    t3 with its centre within 0.375 m of its original lane's centre (the start of its lateral motion); t5 = the

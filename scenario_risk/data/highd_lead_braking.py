@@ -1,6 +1,6 @@
 """Lead-vehicle braking events of a highD recording, as parameters of the lead-braking scenario.
 
-Rule (README, "Data", highD; in the spirit of the cut-in rule and of the authors' "leading vehicle decelerating"
+Rule (docs/data.md, the lead-braking and cut-out extraction rules; in the spirit of the cut-in rule and of the authors' "leading vehicle decelerating"
 scenarios, whose parameters are the lead's initial speed, its mean deceleration = speed lost / duration and the
 speed lost):
 

@@ -14,7 +14,7 @@ The support is ego_speed, gap, speed_drop > 0 and 0 < deceleration < A_MAX = 10 
 on a dry road allow), inside the valid set (all > 0) with nothing truncated. speed_drop >= ego_speed is a braking
 to standstill.
 
-Sources and assumptions (the README, "Exposure worlds of the R157 scenarios", has the resulting statistics):
+Sources and assumptions (docs/scenarios.md, "Exposure worlds of the R157 scenarios", has the resulting statistics):
 - Parametrisation after de Gelder et al., "Risk quantification for automated driving systems in driving
   scenarios", IEEE Access 9 (2021), github ErwindeGelder/ScenarioRiskQuantification: its "leading vehicle
   decelerating" scenarios are described by the initial speed, the mean deceleration and the speed drop (at most

@@ -7,7 +7,7 @@ whose failure set has a closed-form probability:
 The simulator reports collision, a min-TTC-like margin (distance to the failure set, 0 on collision) and an
 impact-speed-like depth. The importance densities are the project's KDE, as in the cut-in.
 
-    python scripts/validate_estimators.py --seeds 200 --exposure gaussian student   # the README's table (the
+    python scripts/validate_estimators.py --seeds 200 --exposure gaussian student   # docs/assess.md's table (the
         # default method, auto: on a user's simulator, taken to be expensive, the adaptive IS to +-5 %)
     python scripts/validate_estimators.py --seeds 200 --method adaptive paper       # the fixed-budget methods
     python scripts/validate_estimators.py --seeds 100 --rel-error 0.1 --p 1e-3 1e-5 # simulations for +-10 %
