@@ -14,6 +14,7 @@ from __future__ import annotations
 import argparse
 import importlib
 import sys
+import time
 
 from scenario_risk.errors import PolicyError
 
@@ -64,7 +65,17 @@ def _simulates(args: argparse.Namespace) -> bool:
             or getattr(args, "data_command", None) == "true-risk")
 
 
+_STARTED_S = [time.perf_counter()]  # when the running command started (main sets it), for elapsed_s
+
+
+def elapsed_s() -> float:
+    """Seconds since the running command started (its imports, parsing and work), the one wall time a command
+    reports."""
+    return time.perf_counter() - _STARTED_S[0]
+
+
 def main(argv: list[str] | None = None) -> int:
+    _STARTED_S[0] = time.perf_counter()
     try:  # building the parser imports the scenarios and drivers: a Ctrl-C there is one line too
         args, extra = build_parser().parse_known_args(argv)
     except KeyboardInterrupt:

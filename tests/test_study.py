@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import os
 import signal
+import re
 import subprocess
 import sys
 import time
@@ -515,3 +516,18 @@ def test_cli_report_only_without_a_study_exits_2(tmp_path, capsys):
     assert main(["study", "--preset", "smoke", "--out", str(out), "--quiet", "--report-only"]) == 2
     err = capsys.readouterr().err
     assert len(err.strip().splitlines()) == 1 and "holds no study" in err and not out.exists()
+
+
+def test_the_study_reports_one_wall_time(tmp_path):
+    """The report and the command's last line give the same wall time, from the command's start (imports included)
+    to its tables; the clock around the process adds only the interpreter's start and the figures and report."""
+    out = tmp_path / "out"
+    t = time.perf_counter()
+    r = subprocess.run([sys.executable, "-m", "scenario_risk", "study", "--preset", "smoke", "--workers", "1",
+                        "--quiet", "--out", str(out)], capture_output=True, text=True, timeout=600)
+    clock = time.perf_counter() - t
+    assert r.returncode == 0, r.stderr
+    printed = re.search(r" in (\d+) s \(as the report says\)", r.stdout).group(1)
+    reported = re.search(r"Wall time of this call: (\d+) s", (out / "report.md").read_text()).group(1)
+    assert printed == reported
+    assert int(printed) <= clock + 0.5

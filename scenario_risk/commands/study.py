@@ -5,11 +5,11 @@ from __future__ import annotations
 import argparse
 import os
 import sys
-import time
 from pathlib import Path
 
 from scenario_risk.commands.common import (add_traceback_option, check_out, load_parameters, load_reduced,
                                             positive_speed, whole_number)
+from scenario_risk.cli import elapsed_s
 from scenario_risk.errors import InputError
 from scenario_risk.study.scenario import event_name
 
@@ -219,7 +219,6 @@ def run(args: argparse.Namespace) -> int:
             print(f"study {preset.name}: lateral speed fixed at {preset.lateral_speed:g} m/s for every cut-in (the "
                   "data have none); the densities are over ego_speed, cutin_speed, distance", file=sys.stderr)
 
-    start = time.perf_counter()
     try:
         result = run_study(preset, X, out, world=world, true_probability=true_p, true_std_error=true_se,
                            data_name=name, workers=args.workers, scheduler=scheduler,
@@ -238,12 +237,13 @@ def run(args: argparse.Namespace) -> int:
         print(f"study {preset.name}: no unit finished; rerun with --out {out} to resume", file=sys.stderr)
         return 0
     identity = upgrade_identity(json.loads((out / "study.json").read_text()))
+    wall_s = elapsed_s()  # one wall time, from the command's start to its tables, in the report and on stdout
     report = _write_outputs(result.summary, result.table, identity, out, done, result.total,
-                            call=f"{result.ran} units run, {result.skipped} resumed from earlier calls",
-                            wall_s=time.perf_counter() - start)
+                            call=f"{result.ran} units run, {result.skipped} resumed from earlier calls; from the "
+                            "command's start to its tables, before figures and report", wall_s=wall_s)
     system = _system(preset.policy, preset.driver)
     print(f"study {preset.name} ({preset.scenario}, {system}): {done} of {result.total} units "
-          f"({result.ran} run now, {result.skipped} resumed) in {time.perf_counter() - start:.0f} s; table "
+          f"({result.ran} run now, {result.skipped} resumed) in {wall_s:.0f} s (as the report says); table "
           f"{out / 'results.parquet'}, report {report}")
     if not result.complete:
         print(f"study {preset.name}: {result.total - done} units left; rerun with --out {out} to resume",
