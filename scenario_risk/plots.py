@@ -210,8 +210,8 @@ def plot_assessment(runs: pd.DataFrame, planes: Sequence[tuple[str, str]] | None
         top = int(np.searchsorted(share, 0.5)) + 1
         zero = len(hits["is"]) - w.size  # weights that underflow to 0 (far in p's tail): counted, not drawn
         ax.set_title(f"weights of the {len(hits['is'])} importance-sampling collisions"
-                     + (f" ({zero} of weight 0 not drawn)" if zero else "")
-                     + f":\nthe {top} largest carry half of P", fontsize=9)
+                     + (f"\n({zero} of weight 0 not drawn)" if zero else "")
+                     + f";\nthe {top} largest carry half of P", fontsize=9)
         ax.set_xlabel("log10 importance weight p / q\n(a run with weight w counts as w crude-MC runs)")
         ax.set_ylabel("collisions")
         if weight_cap is not None and np.isfinite(weight_cap) and weight_cap > 0:

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import os
 import subprocess
 import sys
 import textwrap
@@ -151,6 +152,37 @@ def test_the_readme_idm_example_runs_as_written(tmp_path):
     assert proc.returncode == 0, proc.stderr
     summary = json.loads(proc.stdout)
     assert summary["policy"] == "mypolicy:IDM" and 0 < summary["probability"] < 1
+
+
+def test_the_documented_idm_figure_is_what_the_command_prints(tmp_path):
+    """docs/controller.md quotes `assess --density kde --policy mypolicy:IDM` (raw output kept in docs/benchmarks):
+    the same call today gives the same P to the printed digits (the bootstrap, left out here, re-weights the same
+    runs and does not move P)."""
+    import re
+
+    text = (ROOT / "README.md").read_text(encoding="utf-8")
+    (tmp_path / "mypolicy.py").write_text(re.search(r"```python\n# mypolicy.py\n(.*?)```", text, re.S).group(1))
+    quoted = re.search(r"P\(collision\) per cut-in = ([0-9.]+)",
+                       (ROOT / "docs/benchmarks/readme_policy_idm.txt").read_text(encoding="utf-8")).group(1)
+    assert f"`P(collision) per cut-in = {quoted}`" in (ROOT / "docs/controller.md").read_text(encoding="utf-8")
+    here = os.getcwd()
+    sys.modules.pop("mypolicy", None)
+    os.chdir(tmp_path)
+    try:
+        from scenario_risk.cli import main
+
+        import contextlib
+        import io
+
+        out = io.StringIO()
+        with contextlib.redirect_stdout(out):
+            rc = main(["assess", "--density", "kde", "--policy", "mypolicy:IDM", "--bootstrap", "0", "--quiet",
+                       "--json"])
+    finally:
+        os.chdir(here)
+        sys.modules.pop("mypolicy", None)
+    assert rc == 0
+    assert f"{json.loads(out.getvalue())['probability']:.{len(quoted) - 2}f}" == quoted
 
 
 def test_the_policy_check_uses_the_scenarios_own_observation():
