@@ -71,6 +71,7 @@ def run_one(density, method: str, seed: int, reference=None, n_is: int = 10_000,
            "ci_low": lo, "ci_high": hi,
            "covered": (est.probability - math.hypot(est.probability - lo, 1.96 * se_truth) <= truth
                        <= est.probability + math.hypot(hi - est.probability, 1.96 * se_truth)),
+           "covered_strict": lo <= truth <= hi,  # the interval as printed, the reference's own error not added
            "reliable": est.reliable,
            "pareto_k": est.pareto_k, "rel_half_width": est.rel_half_width, "n_simulations": est.n_simulations,
            "estimator": est.estimator}
@@ -84,7 +85,8 @@ def run_one(density, method: str, seed: int, reference=None, n_is: int = 10_000,
 
 
 def summarise(runs: pd.DataFrame, truth: float, se_truth: float = 0.0) -> pd.DataFrame:
-    """One row per method: coverage, the mean against the truth (z: in standard errors of the mean and of the
+    """One row per method: coverage (of the interval widened by the reference's own error; strict: the interval as
+    printed), the mean against the truth (z: in standard errors of the mean and of the
     truth together), the spread of the estimates against the median reported standard error (should be <= 1.25),
     the median relative half-width and simulations, the flags."""
     rows = []
@@ -92,6 +94,7 @@ def summarise(runs: pd.DataFrame, truth: float, se_truth: float = 0.0) -> pd.Dat
         sd = g["estimate"].std(ddof=1)
         rel = g["reliable"].astype(bool)
         rows.append({"method": method, "seeds": len(g), "coverage %": round(100 * g["covered"].mean(), 1),
+                     "strict coverage %": round(100 * g["covered_strict"].mean(), 1),
                      "mean / truth": round(g["estimate"].mean() / truth, 4),
                      "z of mean": round((g["estimate"].mean() - truth) / math.hypot(sd / math.sqrt(len(g)), se_truth),
                                         2),
@@ -128,6 +131,7 @@ def exposure(name: str, reference_runs: int):
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--seeds", type=int, default=100)
+    ap.add_argument("--first-seed", type=int, default=0, help="seeds first-seed .. first-seed + seeds - 1")
     ap.add_argument("--method", nargs="+", default=["auto"], choices=["auto", "adaptive", "paper"])
     ap.add_argument("--exposure", nargs="+", default=["world"], choices=["world", "kde", "t-mixture", "log-t2"],
                     help="world: the synthetic world's true density; kde: the KDE of the bundled data; t-mixture, "
@@ -166,7 +170,7 @@ def main(argv: list[str] | None = None) -> int:
             options = (None if args.options == "default" else base) if args.wide_kernel is None else replace(
                 base, wide_kernel=args.wide_kernel)
             rows += [run_one(density, method, seed, reference, args.n_is, options, truth, args.rel_error,
-                             args.policy, args.crude_limit) for seed in range(args.seeds)]
+                             args.policy, args.crude_limit) for seed in range(args.first_seed, args.first_seed + args.seeds)]
         print(f"\n{name}: reference P = {truth[0]:.4e} +- {truth[1]:.1e} ({time.perf_counter() - t0:.0f} s)",
               flush=True)
         table = pd.DataFrame(rows)
