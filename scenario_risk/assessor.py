@@ -300,8 +300,8 @@ class RiskEstimate:
         lo, hi = self.ci
         if self.estimator == "crude MC":
             how = (f"crude Monte Carlo: {self.collisions_final} collisions in {self.n_final} runs drawn from the "
-                   f"density (after a first stage of {self.crude.n} runs that sized it); exact binomial "
-                   "(Clopper-Pearson) interval")
+                   f"density (after a first stage of {self.crude.n} runs that sized it); Clopper-Pearson "
+                   "interval (nominal: the run count, set by the first stage, grows if it misses the target)")
         else:
             how = (f"importance sampling: {self.collisions_is} collisions in the final {self.n_final} of "
                    f"{self.n_is} IS runs, after {self.collisions_mc} in {self.n_mc} crude-MC runs; normal interval")
@@ -598,7 +598,7 @@ class Assessor:
         """P(collision) for x ~ density truncated to the valid set.
 
         method: "auto" (default): a crude-MC stage of n_mc runs; then, where the crude runs that the precision
-        target needs fit in the Assessor's crude_limit, a fresh crude MC of that size (exact binomial interval);
+        target needs fit in the Assessor's crude_limit, a fresh crude MC of that size (Clopper-Pearson interval);
         otherwise the adaptive importance sampling. "adaptive" and "paper": see the module docstring.
         n_mc, n_critical, n_is: the budget (`ImportanceSampling`). options: `Adaptive` (default: SCENARIO_ADAPTIVE
         for a built-in scenario, Adaptive() for a user's simulator). seed: int or Generator; the same seed gives the
@@ -773,7 +773,9 @@ class Assessor:
     def _crude_answer(self, density, budget, n_plan, target, cap, rng, X_mc, tries_mc, out_mc, crude, stages,
                       seed_value, n_bootstrap, data, refit) -> RiskEstimate:
         """method="auto" where crude MC affords the target: a fresh crude MC of n_plan runs (its size fixed by the
-        first stage, so the binomial interval is exact), extended only if it still misses the target."""
+        first stage), extended if it still misses the target (up to 11 times). The Clopper-Pearson interval would be
+        exact for a fixed size; after a data-dependent extension it is nominal: its coverage is measured
+        (scripts/strict_coverage.py: 94.5-96 % strictly on the cut-in's 4 exposures x 200 seeds)."""
         parts, tries, n_used, n_next = [], 0, budget.n_mc, n_plan
         for _ in range(12):
             X, t, out = self._draw_and_simulate(density, n_next, rng, "crude MC (answer)")

@@ -286,7 +286,7 @@ def test_auto_answers_with_a_fresh_exact_crude_mc_when_affordable():
     final = e.runs[e.runs["final"]]
     k = int(final["collision"].sum())
     assert len(final) == e.n_final == e.n_mc - 10_000 and k == e.collisions_final
-    assert e.ci == clopper_pearson(k, e.n_final)  # exactly the exact binomial interval of the fresh runs
+    assert e.ci == clopper_pearson(k, e.n_final)  # exactly the Clopper-Pearson interval of the fresh runs
     assert e.probability == k / e.n_final and abs(e.probability - 1e-2) < 4 * e.std_error
     # a user's simulator is taken to be expensive: no crude answer unless crude_limit says so
     assert quiet_estimate(Assessor(simulator=problem), DENSITY, seed=3).estimator == "importance sampling"

@@ -142,7 +142,7 @@ def test_kde_output_shows_simulation_data_and_combined_intervals(capsys):
     assert s["total_ci_high"] == pytest.approx(s["probability"] + 1.959963984540054 * total, rel=1e-12)
     rc, out, _ = run_cli(["--density", "kde", "--quiet", "--bootstrap", "3"], capsys)
     assert rc == 0
-    for text in ("P(collision) per cut-in", "exact binomial", "data (density) uncertainty", "combined",
+    for text in ("P(collision) per cut-in", "Clopper-Pearson", "data (density) uncertainty", "combined",
                  "choice of density estimator"):
         assert text in out
 
