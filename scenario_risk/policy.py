@@ -88,14 +88,6 @@ def _instantiate(spec: str, target: Any) -> Any:
         raise InputError(f"--policy {spec!r}: creating the policy failed: {type(exc).__name__}: {exc}") from exc
 
 
-# Two states at which every scenario's check calls a policy: valid, the other vehicle perceived.
-CHECK_PARAMS = {
-    "cut-in": [[30.0, 20.0, 0.8, 12.0], [25.0, 25.0, 1.0, 30.0]],
-    "lead-braking": [[30.0, 20.0, 4.0, 10.0], [25.0, 40.0, 2.0, 30.0]],
-    "cut-out": [[30.0, 20.0, 1.0, 40.0], [25.0, 35.0, 0.5, 80.0]],
-}
-
-
 def check_policy(policy: Any, spec: str = "policy", scenario: str = "cut-in") -> None:
     """Call reset(2) and act on two observations of the scenario's first state; InputError unless (2, 1) finite."""
     import importlib
@@ -105,9 +97,10 @@ def check_policy(policy: Any, spec: str = "policy", scenario: str = "cut-in") ->
     import envs  # noqa: F401
     from envs.scenarios import get_scenario
 
-    module, cls = get_scenario(scenario).vector_entry_point.split(":")
+    scenario_spec = get_scenario(scenario)
+    module, cls = scenario_spec.vector_entry_point.split(":")
     venv = getattr(importlib.import_module(module), cls)(num_envs=2)
-    obs, _ = venv.reset(options={"params": np.array(CHECK_PARAMS[scenario])})
+    obs, _ = venv.reset(options={"params": np.array(scenario_spec.check_params)})
     k = obs.shape[1]
     try:
         if hasattr(policy, "reset"):

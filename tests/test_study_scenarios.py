@@ -255,13 +255,24 @@ def test_bad_combinations_exit_2_in_one_line_and_write_nothing(case, tmp_path, c
     assert "Traceback" not in err and list(tmp_path.iterdir()) == []
 
 
-def test_a_scenario_the_policy_check_lacks_is_refused(tmp_path, capsys, monkeypatch):
-    from scenario_risk import policy
-    from scenario_risk.cli import main
+def test_every_scenario_holds_its_policy_check_states(tmp_path):
+    """The check states are part of the scenario's spec: every registered scenario has two, valid, with the other
+    vehicle perceived; a spec without them is refused; the JRC cut-in, once a KeyError, takes a policy."""
+    import dataclasses
 
-    monkeypatch.delitem(policy.CHECK_PARAMS, "cut-out")
-    code = main(["study", "--preset", "smoke", "--quiet", "--out", str(tmp_path / "out"), "--scenario", "cut-out",
-                 "--policy", "envs.fsm:FSM"])
-    err = capsys.readouterr().err
-    assert code == 2 and "policy check has no cut-out states" in err and len(err.strip().splitlines()) == 1
-    assert list(tmp_path.iterdir()) == []
+    from envs.fsm import FSM
+    from envs.scenarios import SCENARIOS
+    from scenario_risk.cli import main
+    from scenario_risk.data import bundled
+    from scenario_risk.policy import check_policy
+
+    for name, spec in SCENARIOS.items():
+        X = np.array(spec.check_params)
+        assert X.shape == (2, len(spec.param_names)) and spec.is_valid(X).all(), name
+        check_policy(FSM(), "envs.fsm:FSM", scenario=name)
+    with pytest.raises(ValueError, match="two check states"):
+        dataclasses.replace(SCENARIOS["cut-out"], check_params=())
+    table = tmp_path / "t.csv"
+    bundled("cut-in").head(60).to_csv(table, index=False)
+    assert main(["assess", "--scenario", "cut-in-jrc", "--data", str(table), "--policy", "envs.fsm:FSM",
+                 "--quiet", "--json", "--no-empirical"]) == 0

@@ -35,6 +35,8 @@ class Scenario:
     vector_entry_point: str  # the native vector env class
     param_labels: tuple[str, ...]  # each parameter in words, without its unit (that is `units`): axes, tables
     other_vehicles: tuple[str, ...]  # the vehicles beside the ego, in the env's order (road.vehicles[1:]): the key
+    check_params: tuple[tuple[float, ...], ...] = ()  # two valid states with the other vehicle perceived, at which
+    # a user's policy is called once before any work (scenario_risk.policy.check_policy)
 
     def __post_init__(self) -> None:
         d = len(self.param_names)
@@ -42,6 +44,8 @@ class Scenario:
             raise ValueError(f"{self.name}: {d} parameters, {len(self.units)} units, {len(self.param_labels)} labels")
         if not self.other_vehicles:
             raise ValueError(f"{self.name}: name at least one vehicle beside the ego")
+        if len(self.check_params) != 2 or any(len(row) != d for row in self.check_params):
+            raise ValueError(f"{self.name}: give two check states of {d} parameters each")
 
     def axis_label(self, name: str) -> str:
         """Parameter `name` in words with its unit, e.g. "initial ego speed [m/s]"; ValueError for another name."""
@@ -86,6 +90,7 @@ SCENARIOS: dict[str, Scenario] = {
         param_labels=("initial ego speed", "speed of the cut-in vehicle", "lateral speed of the cut-in vehicle",
                       "initial gap: cut-in's rear to ego's front"),
         other_vehicles=("cut-in vehicle",),
+        check_params=((30.0, 20.0, 0.8, 12.0), (25.0, 25.0, 1.0, 30.0)),
     ),
     "cut-out": Scenario(
         "cut-out", "scenario_risk/CutOut-v0", "envs.scenarios.cut_out",
@@ -95,6 +100,7 @@ SCENARIOS: dict[str, Scenario] = {
         param_labels=("initial ego speed", "initial gap: cut-out's rear to ego's front",
                       "lateral speed of the cut-out vehicle", "distance: cut-out's front to stationary vehicle's rear"),
         other_vehicles=("cut-out vehicle", "stationary vehicle"),
+        check_params=((30.0, 20.0, 1.0, 40.0), (25.0, 35.0, 0.5, 80.0)),
     ),
     "lead-braking": Scenario(
         "lead-braking", "scenario_risk/LeadBraking-v0", "envs.scenarios.lead_braking",
@@ -104,6 +110,7 @@ SCENARIOS: dict[str, Scenario] = {
         param_labels=("initial speed of ego and lead vehicle", "initial gap: lead's rear to ego's front",
                       "deceleration of the lead vehicle", "speed drop of the lead vehicle"),
         other_vehicles=("lead vehicle",),
+        check_params=((30.0, 20.0, 4.0, 10.0), (25.0, 40.0, 2.0, 30.0)),
     ),
     "cut-in-jrc": Scenario(
         "cut-in-jrc", "scenario_risk/CutInJRC-v0", "envs.scenarios.cut_in_jrc",
@@ -113,6 +120,7 @@ SCENARIOS: dict[str, Scenario] = {
         param_labels=("ego speed", "speed of the cut-in vehicle", "lateral speed the cut-in vehicle reaches",
                       "gap at the nominal start: cut-in's rear to ego's front"),
         other_vehicles=("cut-in vehicle",),
+        check_params=((30.0, 20.0, 0.8, 12.0), (25.0, 25.0, 1.0, 30.0)),
     ),
 }
 """The registered scenarios; the cut-in is the default everywhere."""

@@ -109,7 +109,7 @@ def _configure(args: argparse.Namespace):
                          + ("" if args.lateral_speed is not None else f" (--preset {preset.name} fixes it)"))
     preset = preset.with_(scenario=scenario, driver=args.driver or "fsm")
     if args.policy is not None:
-        from scenario_risk.policy import CHECK_PARAMS, load_policy
+        from scenario_risk.policy import load_policy
 
         if preset.lateral_speed is not None:
             raise InputError("--policy: a study at a fixed lateral speed runs the built-in FSM only")
@@ -117,9 +117,6 @@ def _configure(args: argparse.Namespace):
             whose = "is the FSM's" if scenario == "cut-in" else "is stored for the built-in drivers only"
             raise InputError(f"--policy: the synthetic {scenario} world's true P {whose}, no truth for another policy "
                              "(leave out --truth synthetic)")
-        if scenario not in CHECK_PARAMS:
-            raise InputError(f"--policy: the policy check has no {scenario} states (scenario_risk.policy."
-                             "CHECK_PARAMS); a policy cannot be studied in that scenario yet")
         load_policy(args.policy, scenario=scenario)  # one clear line for a bad spec, before anything is written
         preset = preset.with_(policy=args.policy)  # the preset drops its driver
     return preset
