@@ -531,3 +531,24 @@ def test_the_study_reports_one_wall_time(tmp_path):
     reported = re.search(r"Wall time of this call: (\d+) s", (out / "report.md").read_text()).group(1)
     assert printed == reported
     assert int(printed) <= clock + 0.5
+
+
+def test_the_world_table_per_fraction_and_its_figure(tmp_path):
+    """Per fraction and contender: the median of P / true P and the share of intervals holding the truth, against
+    a table whose answers are chosen by hand; the figure is written where there are contenders, not otherwise."""
+    from scenario_risk.study.figures import write_world_figure
+    from scenario_risk.study.report import world_by_fraction
+
+    rows = []
+    for fraction, ps in ((0.1, (0.5, 1.0, 3.0)), (1.0, (1.0, 1.5, 2.0))):
+        for rep, p in enumerate(ps):
+            for est, width in (("kde", 0.1), ("smoothed", 2.5)):
+                rows.append({"fraction": fraction, "repetition": rep, "estimator": est, "probability": p,
+                             "ci_low": p / (1 + width), "ci_high": p * (1 + width), "true_probability": 1.0})
+    table = pd.DataFrame(rows)
+    text = world_by_fraction(table).splitlines()
+    assert text[2] == "| 10 % | 1.00 (33 %) | 1.00 (100 %) |"  # kde covers 1 only at p = 1; smoothed always
+    assert text[3] == "| 100 % | 1.50 (33 %) | 1.50 (100 %) |"  # p = 2 with width 2.5: [0.57, 7] holds 1
+    assert write_world_figure(table, tmp_path)[0].stat().st_size > 10_000
+    assert world_by_fraction(table[table["estimator"] == "kde"]) is None
+    assert write_world_figure(table[table["estimator"] == "kde"], tmp_path / "none") is None

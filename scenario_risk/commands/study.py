@@ -75,13 +75,15 @@ def _system(policy: str | None, driver: str | None) -> str:
 def _write_outputs(summary, table, identity: dict, out: Path, done: int, total: int, call: str,
                    wall_s: float | None = None) -> Path:
     """Figures and report of a study folder, titled from its manifest (study.json); returns the report's path."""
-    from scenario_risk.study.figures import write_figures
+    from scenario_risk.study.figures import write_figures, write_world_figure
     from scenario_risk.study.report import write_report
 
     p = identity["preset"]
     partial = "" if done == total else f" (partial: {done} of {total} units)"
     write_figures(summary, out, title=f"{p['scenario']}, {_system(p.get('policy'), p['driver'])}; preset "
                   f"{p['name']}{partial}, {identity['data']['name']}", event=event_name(p["scenario"]))
+    write_world_figure(table, out, title=f"{p['scenario']}, {_system(p.get('policy'), p['driver'])}: every answer "
+                       f"against the world's true P; preset {p['name']}{partial}")
     return write_report(summary, table, identity, out, wall_s=wall_s, call=call)
 
 

@@ -15,7 +15,7 @@ import numpy as np
 import pandas as pd
 
 
-__all__ = ["FIGURES", "plot_metric", "write_figures"]
+__all__ = ["FIGURES", "plot_metric", "write_figures", "plot_world", "write_world_figure"]
 
 COLORS = {"kde": "tab:red", "nf": "tab:blue"}
 LABELS = {"kde": "KDE", "nf": "NF"}
@@ -105,4 +105,69 @@ def write_figures(summary: pd.DataFrame, out: str | Path, title: str = "",
         fig.savefig(paths[metric][0], dpi=150, bbox_inches="tight")  # "tight": the legend beside the axes too
         fig.savefig(paths[metric][1], bbox_inches="tight")
         plt.close(fig)
+    return paths
+
+
+WORLD_STYLE = {"kde": ("KDE (paper procedure)", "tab:red"), "nf": ("NF (paper procedure)", "tab:blue"),
+               "smoothed": ("smoothed data (assess's default)", "tab:green"),
+               "empirical": ("empirical (k of n)", "tab:gray")}
+
+
+def plot_world(table: pd.DataFrame, axes=None):
+    """Every contender against the world's true P, per fraction of the data: left, the median of P / true P with
+    its IQR band (the truth at 1); right, the share of repetitions whose 95 % interval holds the truth
+    (the 95 % line dashed). table: the study's tidy table, rows with a finite true_probability."""
+    import matplotlib.pyplot as plt
+
+    if axes is None:
+        _, axes = plt.subplots(1, 2, figsize=(11, 4.2))
+    t = table[np.isfinite(table["true_probability"].to_numpy(dtype=float))]
+    for est, (label, color) in WORLD_STYLE.items():
+        g = t[t["estimator"] == est]
+        if g.empty:
+            continue
+        ratio = (g["probability"] / g["true_probability"]).groupby(g["fraction"])
+        q = ratio.quantile([0.25, 0.5, 0.75]).unstack()
+        axes[0].plot(q.index, q[0.5], color=color, label=label)
+        axes[0].fill_between(q.index, q[0.25], q[0.75], color=color, alpha=0.15, lw=0)
+        cover = ((g["ci_low"] <= g["true_probability"]) & (g["true_probability"] <= g["ci_high"]))
+        share = 100 * cover.groupby(g["fraction"]).mean()
+        axes[1].plot(share.index, share.to_numpy(), color=color, marker=".", label=label)
+    axes[0].axhline(1.0, color="k", lw=1)
+    highest = [np.nanmax(np.asarray(line.get_ydata(), dtype=float)) for line in axes[0].get_lines()]
+    top = max(2.0, 1.1 * float(max(highest)))
+    axes[0].set_ylim(0, top)  # linear: an empirical k = 0 (P = 0) is a point on the axis, not off a log scale
+    axes[0].set_ylabel("P / true P (median, IQR band)")
+    axes[1].axhline(95.0, color="k", lw=1, ls="--")
+    axes[1].set_ylim(-3, 103)
+    axes[1].set_ylabel("95 % intervals holding the true P [%]")
+    for ax in axes:
+        ax.set_xscale("log")
+        ax.set_xlabel("fraction of the data used for fitting")
+        ax.grid(True, which="both", alpha=0.3)
+    axes[1].legend(loc="center left", bbox_to_anchor=(1.02, 0.5), fontsize=8, frameon=False)
+    return axes
+
+
+def write_world_figure(table: pd.DataFrame, out: str | Path, title: str = "") -> list[Path] | None:
+    """fig_world.png / .pdf into `out` where the table has a truth and the contenders; None (nothing written)
+    otherwise."""
+    t = table[np.isfinite(table["true_probability"].to_numpy(dtype=float))] if "true_probability" in table else table
+    if t.empty or not t["estimator"].isin(("smoothed", "empirical")).any():
+        return None
+    import matplotlib
+
+    matplotlib.use("Agg", force=False)
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(1, 2, figsize=(11, 4.2))
+    plot_world(t, axes)
+    if title:
+        fig.suptitle(title, fontsize=9)
+    fig.tight_layout()
+    out = Path(out)
+    paths = [out / "fig_world.png", out / "fig_world.pdf"]
+    fig.savefig(paths[0], dpi=150, bbox_inches="tight")
+    fig.savefig(paths[1], bbox_inches="tight")
+    plt.close(fig)
     return paths

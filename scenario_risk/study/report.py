@@ -379,6 +379,26 @@ def world_table(table: pd.DataFrame) -> str | None:
     return "\n".join(lines)
 
 
+def world_by_fraction(table: pd.DataFrame) -> str | None:
+    """Per fraction and contender: median P / true P and, in brackets, the share of units whose 95 % interval holds
+    the truth (the numbers behind fig_world). None without a truth or without the contenders."""
+    t = table[np.isfinite(table["true_probability"].to_numpy(dtype=float))]
+    present = [e for e in WORLD_ORDER if (t["estimator"] == e).any()]
+    if t.empty or not {"smoothed", "empirical"} & set(present):
+        return None
+    lines = ["| fraction | " + " | ".join(WORLD_NAMES[e] for e in present) + " |",
+             "|---|" + "---:|" * len(present)]
+    for f, g in t.groupby("fraction", sort=True):
+        cells = []
+        for e in present:
+            h = g[g["estimator"] == e]
+            r = (h["probability"] / h["true_probability"]).median()
+            cover = ((h["ci_low"] <= h["true_probability"]) & (h["true_probability"] <= h["ci_high"])).mean()
+            cells.append(f"{r:.2f} ({100 * cover:.0f} %)" if len(h) else "")
+        lines.append(f"| {_pct(f)} | " + " | ".join(cells) + " |")
+    return "\n".join(lines)
+
+
 def render(summary: pd.DataFrame, table: pd.DataFrame, identity: dict, wall_s: float | None = None,
            call: str = "") -> str:
     """The report as Markdown (figures referenced by their PNG names in the same folder)."""
@@ -441,6 +461,11 @@ def render(summary: pd.DataFrame, table: pd.DataFrame, identity: dict, wall_s: f
                   "uncertainty nor the density's bias); smoothed (`scenario-risk assess`'s default) and empirical "
                   "(the data points simulated themselves) answer from the same fit part of each split, with "
                   "intervals that hold the data's uncertainty.", "", world, ""]
+        per_fraction = world_by_fraction(full)
+        if per_fraction is not None:
+            lines += ["![Every answer against the world's true P](fig_world.png)", "",
+                      "Per fraction of the data: median P / true P over the repetitions and, in brackets, the share "
+                      "of them whose 95 % interval holds the true P.", "", per_fraction, ""]
     titles = {"loglik_test": "Held-out log-likelihood", "loglik_front": "Log-likelihood on the Pareto fronts",
               "probability": f"Collision probability per {event}"}
     for metric, (stem, _, _) in FIGURES.items():
