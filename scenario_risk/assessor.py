@@ -152,7 +152,7 @@ coordinates (sampling.EdgeCoordinates: log-like near 0, linear far out), and 0.1
 the failure set has a second, thin part (cut-ins at gaps under 2 m at small closing speeds, about 5-10 % of P)
 that the critical runs barely shape; the true relative error over the reported one was a median 1.87 with x-unit
 kernels and 0.05 to p, 1.36 with 0.15 to p, 1.16 with these (docs/benchmarks/missed_mass.txt,
-scripts/missed_mass.py)."""
+scripts/investigations/missed_mass.py)."""
 
 
 # ---------------------------------------------------------------------------------------------------------------
@@ -775,7 +775,7 @@ class Assessor:
         """method="auto" where crude MC affords the target: a fresh crude MC of n_plan runs (its size fixed by the
         first stage), extended if it still misses the target (up to 11 times). The Clopper-Pearson interval would be
         exact for a fixed size; after a data-dependent extension it is nominal: its coverage is measured
-        (scripts/strict_coverage.py: 94.5-96 % strictly on the cut-in's 4 exposures x 200 seeds)."""
+        (scripts/validate/strict_coverage.py: 94.5-96 % strictly on the cut-in's 4 exposures x 200 seeds)."""
         parts, tries, n_used, n_next = [], 0, budget.n_mc, n_plan
         for _ in range(12):
             X, t, out = self._draw_and_simulate(density, n_next, rng, "crude MC (answer)")

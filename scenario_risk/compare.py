@@ -32,7 +32,7 @@ The ratio's interval (95 %):
   Var(log r_hat) = (se_d / p_d)^2 + (se_r / p_r)^2; an estimate of 0 gives the bounds of the two 95 % intervals
   ([lo_d / hi_r, hi_d / lo_r], joint coverage >= 90 %, flagged).
 
-The coverage of both constructions is measured against brute-force truths in scripts/validate_compare.py
+The coverage of both constructions is measured against brute-force truths in scripts/validate/validate_compare.py
 (docs/benchmarks/compare_coverage*.txt) and on an analytic problem in tests/test_compare.py.
 """
 

@@ -22,7 +22,7 @@ bundled worlds, a bias that no bootstrap interval holds. Here the smoothing is k
 With h -> 0 every x_ij is x_i and c_i = R(x_i): the empirical estimate "k of n collide", which the same call
 computes from the data points' own runs (`empirical`). The bandwidths (0.15, 0.30 in scaled log units; the KDE's
 leave-one-out bandwidth is about 0.38 in scaled units of x) were chosen on data-set seeds 0-9 and 1000-1039 of the
-bundled worlds (scripts/validate_world.py; the docs say which seeds report the validation).
+bundled worlds (scripts/validate/validate_world.py; the docs say which seeds report the validation).
 """
 
 from __future__ import annotations

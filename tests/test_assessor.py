@@ -53,7 +53,7 @@ def test_unknown_method_is_refused():
         Assessor(simulator=Problem("linear", 1e-3)).estimate(DENSITY, method="magic")
 
 
-# --- analytic validation (quick; the full sweep is the slow test and scripts/validate_estimators.py) -----------
+# --- analytic validation (quick; the full sweep is the slow test and scripts/validate/validate_estimators.py) -----------
 
 
 @pytest.mark.parametrize("method", ["paper", "adaptive"])

@@ -1,7 +1,7 @@
 """Agreement with the JRC reference code (ec-jrc/JRC-FSM), run in the test from a local git snapshot.
 
 The JRC code (EUPL-1.2) is not part of this project and is not shipped: set JRC_FSM to a git snapshot or checkout
-of it to run this test; without it the test is skipped. scripts/compare_jrc.py is the full comparison
+of it to run this test; without it the test is skipped. scripts/validate/compare_jrc.py is the full comparison
 (docs/benchmarks/compare_jrc.txt).
 """
 

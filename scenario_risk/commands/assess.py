@@ -20,7 +20,7 @@ DENSITIES = ("smoothed", "kde", "nf")
 # extrapolated to zero bandwidth (scenario_risk.smoothed); kde and nf: the paper's plain estimators, P under the
 # fitted density (the study needs them).
 # Bootstrap refits by default: the KDE keeps the full-data bandwidth (20 refits cost about a second;
-# scripts/bench_bootstrap.py compares the spread with bandwidths searched anew); a flow refit costs seconds.
+# scripts/bench/bench_bootstrap.py compares the spread with bandwidths searched anew); a flow refit costs seconds.
 DEFAULT_BOOTSTRAP = {"kde": 20, "nf": 5}
 
 

@@ -177,7 +177,7 @@ def run(args: argparse.Namespace) -> int:
 
 def _propagated(t: dict, world_results, rates, driver: str, kind: str, unit: str) -> dict:
     """A smoothed total's interval from its factors' own laws (scenario_risk.rate.propagated: the log-normal of
-    the mean and variance misses a P interval's skew; validated in scripts/validate_rate_smoothed.py); the
+    the mean and variance misses a P interval's skew; validated in scripts/validate/validate_rate_smoothed.py); the
     log-normal one is kept beside it."""
     from scenario_risk.rate.propagated import propagated_interval
 

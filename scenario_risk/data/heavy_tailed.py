@@ -5,7 +5,7 @@ positive (inside the valid set) and the parameters' tails are heavier than any p
 presets take their location and shape from the bundled data's logarithms (mean, covariance), so they look like
 cut-ins. The true collision probability of each built-in driver under each preset (truncated to the cut-in's valid
 set, as the Assessor truncates every density; a far-tail draw can overflow to inf) is stored in
-bundled/heavy_tailed.json, from a crude Monte Carlo of exact draws (scripts/true_risk_heavy_tailed.py).
+bundled/heavy_tailed.json, from a crude Monte Carlo of exact draws (scripts/validate/true_risk_heavy_tailed.py).
 
     world = LogStudentMixture.preset("t-mixture")   # 80 % t3 like the data, 20 % t2 shifted towards danger
     world.log_prob(X), world.sample(n, rng)

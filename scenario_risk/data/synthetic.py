@@ -77,7 +77,7 @@ class CutInClass:
         return np.column_stack([z, w, u, s])
 
 
-# Car class: maximum-likelihood fit to the TNO cut-ins (scripts/fit_data_synthetic.py), rounded; lateral speed:
+# Car class: maximum-likelihood fit to the TNO cut-ins (scripts/data/fit_data_synthetic.py), rounded; lateral speed:
 # median 0.68 m/s, about 0.2-2 m/s (data.md). Spreads widened a little beyond the fit (ego speed, lateral speed,
 # truck share) towards the wider highD traffic of the study.
 CAR = CutInClass(

@@ -15,7 +15,7 @@ and, as in the basic bootstrap interval, the spread of log P* in that world stan
 over data sets, bandwidth selection included: the density error of log P_c is var_b(log P*_b) (1 + 1 / B*), the
 spread itself plus the noise of the mean bias estimated from B* refits. (The ordinary refits keep the bandwidth
 and resample with ties: on the synthetic world their spread is well below the spread of P_hat over data sets.)
-This is a first-order correction under a model of the bias; its coverage is measured in scripts/validate_rate.py,
+This is a first-order correction under a model of the bias; its coverage is measured in scripts/validate/validate_rate.py,
 not assumed.
 
 Second order. The first-order step assumes the bias per smoothing is the same at the world and at p_hat; it grows

@@ -2,7 +2,7 @@
 
 The log-normal interval of scenario_risk.rate.total matches the total's mean and variance; where P rests on a
 handful of collisions its interval is skewed, and the moment match misses the skew (measured:
-scripts/validate_rate_smoothed.py). Here each factor is drawn from a law that carries its skew:
+scripts/validate/validate_rate_smoothed.py). Here each factor is drawn from a law that carries its skew:
 
 - the rate: the Jeffreys Gamma posterior Gamma(k + 1/2, rate E) of k events in E units (as ExposureRate.posterior);
 - P: a Beta(k_eff + 1/2, n_eff - k_eff + 1/2) at the effective sample size n_eff = P (1 - P) / se^2 and

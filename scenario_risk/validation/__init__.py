@@ -4,6 +4,6 @@
     cutin.py      the FSM cut-in under exposures whose P is known (the synthetic world) or measured by a large
                   crude Monte Carlo (the bundled KDE, heavy-tailed exposures)
 
-Run them as `python scripts/validate_estimators.py ...` and `python scripts/validate_cutin.py ...`; the tests use
+Run them as `python scripts/validate/validate_estimators.py ...` and `python scripts/validate/validate_cutin.py ...`; the tests use
 their problems and helpers.
 """

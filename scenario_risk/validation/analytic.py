@@ -7,13 +7,13 @@ whose failure set has a closed-form probability:
 The simulator reports collision, a min-TTC-like margin (distance to the failure set, 0 on collision) and an
 impact-speed-like depth. The importance densities are the project's KDE, as in the cut-in.
 
-    python scripts/validate_estimators.py --seeds 200 --exposure gaussian student   # docs/assess.md's table (the
+    python scripts/validate/validate_estimators.py --seeds 200 --exposure gaussian student   # docs/assess.md's table (the
         # default method, auto: on a user's simulator, taken to be expensive, the adaptive IS to +-5 %)
-    python scripts/validate_estimators.py --seeds 200 --method adaptive paper       # the fixed-budget methods
-    python scripts/validate_estimators.py --seeds 100 --rel-error 0.1 --p 1e-3 1e-5 # simulations for +-10 %
-    python scripts/validate_estimators.py --seeds 10 --p 1e-3    # a quick look
-    python scripts/validate_estimators.py --true-error --shape corner --p 1e-3 --seeds 20
-    python scripts/validate_estimators.py --summarise a.csv b.csv   # one table of the rows of two --csv runs
+    python scripts/validate/validate_estimators.py --seeds 200 --method adaptive paper       # the fixed-budget methods
+    python scripts/validate/validate_estimators.py --seeds 100 --rel-error 0.1 --p 1e-3 1e-5 # simulations for +-10 %
+    python scripts/validate/validate_estimators.py --seeds 10 --p 1e-3    # a quick look
+    python scripts/validate/validate_estimators.py --true-error --shape corner --p 1e-3 --seeds 20
+    python scripts/validate/validate_estimators.py --summarise a.csv b.csv   # one table of the rows of two --csv runs
         # per seed: the reported relative standard error against the true one of the same importance density
 """
 
@@ -220,7 +220,7 @@ def main(argv: list[str] | None = None) -> int:
                     help="no runs: the table of the rows in these --csv files together (e.g. two seed ranges)")
     args = ap.parse_args(argv)
     if args.summarise:
-        print(f"python scripts/validate_estimators.py {' '.join(argv if argv is not None else sys.argv[1:])}")
+        print(f"python scripts/validate/validate_estimators.py {' '.join(argv if argv is not None else sys.argv[1:])}")
         runs = pd.concat([pd.read_csv(f) for f in args.summarise], ignore_index=True)
         repeated = runs.duplicated(["method", "exposure", "shape", "P", "seed"])
         if repeated.any():
@@ -238,7 +238,7 @@ def main(argv: list[str] | None = None) -> int:
                               for seed in range(args.seeds) if not (e == "student" and shape == "linear")])
         print(table.to_string(index=False, float_format=lambda v: f"{v:.3g}"))
         return 0
-    print(f"python scripts/validate_estimators.py {' '.join(argv if argv is not None else sys.argv[1:])}")
+    print(f"python scripts/validate/validate_estimators.py {' '.join(argv if argv is not None else sys.argv[1:])}")
     rows = []
     t0 = time.perf_counter()
     for method in args.method:

@@ -8,11 +8,11 @@ under by default); t-mixture, log-t2: heavy-tailed exposures with exact densitie
 --reference-runs runs made here. Every seed's 95 % interval either covers that probability or not; the
 reference's own small uncertainty is added to each interval.
 
-    python scripts/validate_cutin.py --seeds 200                       # the default method (auto), the world
-    python scripts/validate_cutin.py --exposure world kde t-mixture log-t2 --seeds 200
-    python scripts/validate_cutin.py --seeds 200 --method adaptive paper
-    python scripts/validate_cutin.py --seeds 200 --rel-error 0.02
-    python scripts/validate_cutin.py --seeds 40 --true-error 3000000
+    python scripts/validate/validate_cutin.py --seeds 200                       # the default method (auto), the world
+    python scripts/validate/validate_cutin.py --exposure world kde t-mixture log-t2 --seeds 200
+    python scripts/validate/validate_cutin.py --seeds 200 --method adaptive paper
+    python scripts/validate/validate_cutin.py --seeds 200 --rel-error 0.02
+    python scripts/validate/validate_cutin.py --seeds 40 --true-error 3000000
         # also each run's true relative standard error: the variance of its weights over the collisions of a
         # 3e6-run crude MC from the world (E_q[(R p/q)^2] = E_p[R p/q])
 """
@@ -159,7 +159,7 @@ def main(argv: list[str] | None = None) -> int:
     args = ap.parse_args(argv)
     if args.seeds < 2:
         ap.error("--seeds: expected at least 2")
-    print(f"python scripts/validate_cutin.py {' '.join(argv if argv is not None else sys.argv[1:])}")
+    print(f"python scripts/validate/validate_cutin.py {' '.join(argv if argv is not None else sys.argv[1:])}")
     for name in args.exposure:
         t0 = time.perf_counter()
         density, truth = exposure(name, args.reference_runs)

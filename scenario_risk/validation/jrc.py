@@ -7,7 +7,7 @@ ranges, runs the JRC model (its vehicles, `movement.control` and the model's che
 the way its comparison_*.py loops drive them) beside `envs.rollout`, and prints the agreement rate of the collision
 outcome with every disagreement classified.
 
-    python scripts/compare_jrc.py [--n 1000] [--seed 0] [--jrc PATH] [--check-harness]
+    python scripts/validate/compare_jrc.py [--n 1000] [--seed 0] [--jrc PATH] [--check-harness]
 
 Scenarios: our cut-in (scenario.md: starts at the nominal start), `cut-in-jrc` (envs.scenarios.cut_in_jrc: the
 JRC loop's cut-in, lateral-speed ramp included; the same JRC runs, on the same draws as the cut-in), cut-out and

@@ -5,7 +5,7 @@ one repetition each, on `--workers` local processes, times every part (NF fit, K
 interpolates the per-unit cost over the 30 fractions (linear in the fraction) and scales by 50 repetitions and
 the number of workers. The result is an extrapolation from the slice, printed as such.
 
-    python scripts/study_paper_slice.py --fractions 0 10 20 29 --workers 2 --out slice.parquet
+    python scripts/investigations/study_paper_slice.py --fractions 0 10 20 29 --workers 2 --out slice.parquet
 """
 
 from __future__ import annotations

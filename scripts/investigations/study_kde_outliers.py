@@ -8,7 +8,7 @@ extreme draw (the row of least true density) is in the fitting part, and the uni
 (from the study's table); then the worst points of the units. The refit reproduces the study's `loglik_test`
 exactly (checked).
 
-    python scripts/study_kde_outliers.py docs/study-quick-lead-braking
+    python scripts/investigations/study_kde_outliers.py docs/study-quick-lead-braking
 """
 
 from __future__ import annotations

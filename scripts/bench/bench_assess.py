@@ -1,8 +1,8 @@
 """Benchmark: wall time of `scenario-risk assess` end to end (a fresh process: start-up, data, fit, simulation to the
 default +-5 % target, the default bootstrap refits, the output files).
 
-    python scripts/bench_assess.py                 # the default (smoothed), kde and nf, 3 repetitions each
-    python scripts/bench_assess.py --density smoothed kde --repeat 5
+    python scripts/bench/bench_assess.py                 # the default (smoothed), kde and nf, 3 repetitions each
+    python scripts/bench/bench_assess.py --density smoothed kde --repeat 5
 
 Targets (a 2-core machine): the default (smoothed) and kde < 10 s with a simulation interval of at most +-5 % and
 the data uncertainty included; nf < 60 s; start-up included. The machine's load matters: run it

@@ -7,7 +7,7 @@ their weights w = c p / q give the run's true relative standard error sqrt((E_p[
 run reported, and the share of P carried by collisions whose weight exceeds 50 P (the part of the failure set
 that q reaches 50 times less often than the estimate needs).
 
-    python scripts/missed_mass.py --seeds 8            # x units with 0.05 or 0.15 defensive share vs SCENARIO_ADAPTIVE
+    python scripts/investigations/missed_mass.py --seeds 8            # x units with 0.05 or 0.15 defensive share vs SCENARIO_ADAPTIVE
 """
 
 from __future__ import annotations

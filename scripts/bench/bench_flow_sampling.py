@@ -7,7 +7,7 @@ rollout on the same draws (numba, both cores). Every contender is timed the same
 contender once per round (interleaved, so that a change in the machine's load hits all alike), the best round
 counted, in wall time and in CPU time of this process (all its threads; less sensitive to other jobs' load).
 
-    python scripts/bench_flow_sampling.py
+    python scripts/bench/bench_flow_sampling.py
 """
 
 from __future__ import annotations

@@ -4,7 +4,7 @@ shared runs, with the cell probabilities of the truth, scored by `scenario_risk.
 No simulation: this isolates the interval's small-count error from the sampling plan and from the noise of a
 200-seed coverage.
 
-    python scripts/compare_ratio_counts.py --rows docs/benchmarks/compare_coverage_lead_braking_rows.csv \
+    python scripts/validate/compare_ratio_counts.py --rows docs/benchmarks/compare_coverage_lead_braking_rows.csv \
         --truth-csv docs/benchmarks/compare_coverage_lead_braking_truth_1e8.csv --driver reg157
 
 The cell probabilities: P of the driver and of the reference from --truth-csv; the discordant share D from the
@@ -24,7 +24,7 @@ import pandas as pd
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--rows", required=True, help="the --rows CSV of scripts/validate_compare.py")
+    ap.add_argument("--rows", required=True, help="the --rows CSV of scripts/validate/validate_compare.py")
     ap.add_argument("--truth-csv", required=True, help="columns driver, p, ratio (validate_compare.truth's)")
     ap.add_argument("--driver", required=True)
     ap.add_argument("--reference", default="cc_human")

@@ -1,10 +1,10 @@
-"""Coverage of the rows of `scripts/validate_compare.py --rows CSV` against the world's stored true P per driver
+"""Coverage of the rows of `scripts/validate/validate_compare.py --rows CSV` against the world's stored true P per driver
 (scenario_risk.data.world(S).true_probability_of: 10^7 to 10^8 crude runs of their own), beside the script's own
 brute-force truth, which it prints: both truths carry an error, and a 200-seed coverage moves with it.
 
-    python scripts/compare_coverage_stored_truth.py --scenario lead-braking --rows rows.csv
-    python scripts/compare_coverage_stored_truth.py --scenario lead-braking --rows rows.csv --truth-csv truth.csv
-    python scripts/compare_coverage_stored_truth.py --scenario lead-braking --rows rows.csv --truth-csv truth.csv --pool
+    python scripts/validate/compare_coverage_stored_truth.py --scenario lead-braking --rows rows.csv
+    python scripts/validate/compare_coverage_stored_truth.py --scenario lead-braking --rows rows.csv --truth-csv truth.csv
+    python scripts/validate/compare_coverage_stored_truth.py --scenario lead-braking --rows rows.csv --truth-csv truth.csv --pool
 
 --pool: the two truths are independent estimates (their own seeds), so their inverse-variance mean is a better
 truth than either: P pooled on its standard errors (the table's se, the world's true_std_error_of), the ratio on
@@ -23,7 +23,7 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--scenario", required=True)
     ap.add_argument("--rows", required=True, nargs="+",
-                    help="the --rows CSV of scripts/validate_compare.py (several: their seeds joined, none twice)")
+                    help="the --rows CSV of scripts/validate/validate_compare.py (several: their seeds joined, none twice)")
     ap.add_argument("--reference", default="cc_human")
     ap.add_argument("--truth-csv", help="a truth table (columns driver, p, ratio: validate_compare.truth's) in place "
                                         "of the stored true P; the ratio then is its paired ratio")

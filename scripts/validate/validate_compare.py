@@ -1,8 +1,8 @@
 """Coverage of `scenario_risk.compare`: each driver's P interval and the ratio interval, over many seeds, against
 a brute-force truth under the scenario's exact world density.
 
-    nice -n 10 python scripts/validate_compare.py --scenario cut-in --seeds 200 --rel-error 0.1
-    nice -n 10 python scripts/validate_compare.py --scenario cut-out --seeds 200 --rel-error 0.1
+    nice -n 10 python scripts/validate/validate_compare.py --scenario cut-in --seeds 200 --rel-error 0.1
+    nice -n 10 python scripts/validate/validate_compare.py --scenario cut-out --seeds 200 --rel-error 0.1
 
 The truth: every driver simulated on the same --truth-runs exact draws of the world (seed --truth-seed, apart from
 the seeds of the comparisons); true P = collisions / runs, true ratio = collisions of the driver / collisions of
@@ -116,7 +116,7 @@ def main(argv=None) -> int:
     ap.add_argument("--rel-error", type=float, default=0.1)
     ap.add_argument("--truth-runs", type=int, default=10_000_000,
                     help="shared draws of the brute-force truth; 0: none (rows only, for --rows; score them with "
-                    "scripts/compare_coverage_stored_truth.py --truth-csv)")
+                    "scripts/validate/compare_coverage_stored_truth.py --truth-csv)")
     ap.add_argument("--truth-seed", type=int, default=123_456)
     ap.add_argument("--pairings", default="auto,independent")
     ap.add_argument("--rows", default=None, help="write every seed's rows to this CSV")

@@ -1,7 +1,7 @@
 """The R157 table: P(collision) of the four built-in drivers in each of the three scenarios, and the ratio of each
 to the careful and competent human driver (cc_human), with 95 % intervals, on the bundled worlds.
 
-    nice -n 10 python scripts/r157_table.py > docs/benchmarks/r157_table.txt
+    nice -n 10 python scripts/validate/r157_table.py > docs/benchmarks/r157_table.txt
 
 Two densities per scenario:
 - world: the exact density of the scenario's synthetic world. Its true P per driver is stored (crude Monte Carlo,

@@ -2,7 +2,7 @@
 anew on every resample, against refits that keep the bandwidth of the fit on all data (what `assess` does by
 default, 20x cheaper). Both re-weight the same crude-MC collisions.
 
-    python scripts/bench_bootstrap.py --refits 100
+    python scripts/bench/bench_bootstrap.py --refits 100
 """
 
 from __future__ import annotations

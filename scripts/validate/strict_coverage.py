@@ -1,18 +1,16 @@
 """Coverage of the cut-in validations scored strictly: the interval as printed must hold the reference P, without
 the reference's own error added (what `validate_cutin.py` reports as "coverage %" widens each interval by it).
 
-    python scripts/strict_coverage.py docs/benchmarks/validate_cutin_*_rows.csv
+    python scripts/validate/strict_coverage.py docs/benchmarks/validate_cutin_*_rows.csv
 """
 
 from __future__ import annotations
-
-import sys
 
 import pandas as pd
 
 
 def main(paths: list[str]) -> int:
-    print(f"python scripts/strict_coverage.py {' '.join(paths)}")
+    print(f"python scripts/validate/strict_coverage.py {' '.join(paths)}")
     for path in paths:
         runs = pd.read_csv(path)
         if "truth" not in runs:
@@ -29,4 +27,8 @@ def main(paths: list[str]) -> int:
 
 
 if __name__ == "__main__":
-    raise SystemExit(main(sys.argv[1:]))
+    import argparse
+
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("rows", nargs="+", metavar="ROWS.csv", help="validate_cutin.py --rows files")
+    raise SystemExit(main(ap.parse_args().rows))

@@ -1,6 +1,6 @@
 """Benchmark the density estimators on one 2916 x 4 data set; prints one table with ratios from the same run.
 
-    python scripts/bench_density.py [--csv FILE] [--sm-n 300] [--nf-max-iter 5000] [--nf-seeds 8] [--threads 1]
+    python scripts/bench/bench_density.py [--csv FILE] [--sm-n 300] [--nf-max-iter 5000] [--nf-seeds 8] [--threads 1]
 
 KDE: fit time against a straightforward numpy golden-section implementation of the reference and against
 statsmodels KDEMultivariate(bw="cv_ml") (on a subset: it is very slow; the subset size is printed).

@@ -2,13 +2,12 @@
 
 The lateral speed is not in the TNO data (it comes from the literature), so the fit uses the (z, w, s) chain only,
 with the truck class and its weight held fixed. Prints the fitted values that synthetic.py carries, rounded.
-    python scripts/fit_data_synthetic.py [TABLE.csv]   (default: the shipped scenario_risk/data/bundled/tno_cutins.csv)
+    python scripts/data/fit_data_synthetic.py [TABLE.csv]   (default: the shipped scenario_risk/data/bundled/tno_cutins.csv)
 """
 
 from __future__ import annotations
 
 import math
-import sys
 
 import numpy as np
 import pandas as pd
@@ -59,6 +58,10 @@ def main(path: str) -> None:
 
 
 if __name__ == "__main__":
+    import argparse
+
     from scenario_risk.data.bundled_set import TNO_CSV
 
-    main(sys.argv[1] if len(sys.argv) > 1 else str(TNO_CSV))
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("table", nargs="?", default=str(TNO_CSV), help="cut-in table (default: the shipped TNO cut-ins)")
+    main(ap.parse_args().table)

@@ -1,6 +1,6 @@
 """Recipe: the synthetic world's calibration statistics beside the 297 real TNO cut-ins (the README's Data table).
 
-    python scripts/world_statistics.py [--n 1000000] [--seed 5]
+    python scripts/validate/world_statistics.py [--n 1000000] [--seed 5]
 
 The world's column comes from n exact draws of SyntheticWorld(); the real column from the shipped TNO table
 (three parameters: its lateral speed line quotes the literature range of docs/data.md instead).

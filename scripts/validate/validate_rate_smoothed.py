@@ -1,12 +1,12 @@
 """The data-amount study of the smoothed total rate (`rate`'s smoothed rows) on the synthetic world, truth known.
 
 Per seed and amount of data (hours at the world's stated rate lambda_0 = 297 / 63 cut-ins per vehicle-hour), as in
-scripts/validate_rate.py: a Poisson count k of cut-ins, their parameters drawn from SyntheticWorld, the FSM's
+scripts/validate/validate_rate.py: a Poisson count k of cut-ins, their parameters drawn from SyntheticWorld, the FSM's
 smoothed P (scenario_risk.smoothed, `assess`'s default) and the rate k / T, the total lambda P per hour with its
 interval (scenario_risk.rate.total, the term of scenario_risk.rate.assessment.SmoothedDriver). Does it cover
 lambda_0 x P_true, and how wide is it?
 
-    python scripts/validate_rate_smoothed.py --seeds 200 --seed-start 4000 --hours 63 250 620
+    python scripts/validate/validate_rate_smoothed.py --seeds 200 --seed-start 4000 --hours 63 250 620
 """
 
 from __future__ import annotations
@@ -50,7 +50,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--seed-start", type=int, default=4000)
     ap.add_argument("--hours", type=float, nargs="+", default=[63.0, 250.0, 620.0])
     args = ap.parse_args(argv)
-    print(f"python scripts/validate_rate_smoothed.py {' '.join(argv if argv is not None else sys.argv[1:])}")
+    print(f"python scripts/validate/validate_rate_smoothed.py {' '.join(argv if argv is not None else sys.argv[1:])}")
     lam0 = stated_rate("cut-in", "hour").rate
     truth = lam0 * SyntheticWorld().true_probability
     print(f"truth: lambda_0 {lam0:.4g} per hour x P_true {SyntheticWorld().true_probability:.4g} = {truth:.4g} "

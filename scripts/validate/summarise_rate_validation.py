@@ -1,6 +1,6 @@
-"""Coverage tables of `scripts/validate_rate.py` runs, several files joined (e.g. seed ranges run apart).
+"""Coverage tables of `scripts/validate/validate_rate.py` runs, several files joined (e.g. seed ranges run apart).
 
-    python scripts/summarise_rate_validation.py docs/benchmarks/rate_validation_t_*h_*.txt
+    python scripts/validate/summarise_rate_validation.py docs/benchmarks/rate_validation_t_*h_*.txt
 
 Per amount of data (hours): the seeds, the median cut-in count, the median P_hat / P_true, and for each
 construction (plain; bias-aware 1st order; 2nd order with the smoothed spread; 2nd order with the variance

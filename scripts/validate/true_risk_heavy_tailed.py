@@ -1,7 +1,7 @@
 """The true P of every built-in driver under the cut-in's heavy-tailed exposures (scenario_risk.data.heavy_tailed):
 crude Monte Carlo of exact draws, truncated to the cut-in's valid set, written to bundled/heavy_tailed.json.
 
-    python scripts/true_risk_heavy_tailed.py --runs 10000000 --seed 1
+    python scripts/validate/true_risk_heavy_tailed.py --runs 10000000 --seed 1
 """
 
 from __future__ import annotations
@@ -27,12 +27,12 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--chunk", type=int, default=1_000_000)
     ap.add_argument("--out", default=str(TRUTH_FILE))
     args = ap.parse_args(argv)
-    print(f"python scripts/true_risk_heavy_tailed.py {' '.join(argv if argv is not None else sys.argv[1:])}")
+    print(f"python scripts/validate/true_risk_heavy_tailed.py {' '.join(argv if argv is not None else sys.argv[1:])}")
     spec = get_scenario("cut-in")
     drivers = ("fsm", "rss", "cc_human", "reg157")
     record = {"scenario": "cut-in", "method": "crude Monte Carlo of exact draws truncated to the cut-in's valid set "
               "(the same draws for every driver of a preset)", "runs": args.runs, "seed": args.seed,
-              "command": f"python scripts/true_risk_heavy_tailed.py --runs {args.runs} --seed {args.seed}",
+              "command": f"python scripts/validate/true_risk_heavy_tailed.py --runs {args.runs} --seed {args.seed}",
               "true_risk": {}}
     for p, name in enumerate(PRESETS):
         world = LogStudentMixture.preset(name)

@@ -12,7 +12,7 @@ crude MC over 10^7 runs), and how does it shrink with the data? Two construction
           density error the smoothed bootstrap's spread (bandwidth selection included) plus the bias estimate's noise;
   bias-aware 2nd order: the same with a second smoothing and a quadratic extrapolation to no smoothing.
 
-    nice -n 10 python scripts/validate_rate.py --seeds 100 --hours 63 250 620 --out docs/benchmarks/rate_validation.txt
+    nice -n 10 python scripts/validate/validate_rate.py --seeds 100 --hours 63 250 620 --out docs/benchmarks/rate_validation.txt
 
 Rows are written as they finish (one line per seed and amount), and the summary at the end.
 """
@@ -85,7 +85,7 @@ def driver_truth(n: int, out_path: str | None) -> int:
     from scenario_risk.rate.rates import stated_rate
 
     out = open(out_path, "w") if out_path else sys.stdout
-    print(f"# python scripts/validate_rate.py --driver-truth {n}", file=out)
+    print(f"# python scripts/validate/validate_rate.py --driver-truth {n}", file=out)
     rng = np.random.default_rng(20260)
     X = SyntheticWorld().sample(n, rng)
     hour, km = stated_rate("cut-in", "hour").rate, stated_rate("cut-in", "km").rate
@@ -126,7 +126,7 @@ def main(argv=None) -> int:
     def say(line: str) -> None:
         print(line, file=out, flush=True)
 
-    say(f"# {' '.join(['python scripts/validate_rate.py'] + (argv if argv is not None else sys.argv[1:]))}")
+    say(f"# {' '.join(['python scripts/validate/validate_rate.py'] + (argv if argv is not None else sys.argv[1:]))}")
     say(f"# world: SyntheticWorld, FSM, true P {p_true:.6g} (s.e. {p_true_se:.2g}); stated rate lambda_0 "
         f"{lam0:.6g} cut-ins per vehicle-hour; truth lambda_0 P = {truth:.6g} collisions per vehicle-hour")
     say(f"# per seed: Poisson count, KDE fit, Assessor auto (rel_error {args.rel_error}), {args.bootstrap} bootstrap "

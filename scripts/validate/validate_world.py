@@ -15,10 +15,10 @@ relative RMSE, median log-width of the interval (natural log of high / low). Dat
 seed [s, 1]; the settings of the smoothed estimator were chosen on seeds 0-59 and 1000-1039; seeds 2000-2099 and
 3000-3099 reported earlier versions (docs/benchmarks); the current table is on seeds 4000-4099.
 
-    python scripts/validate_world.py --sets 100 --seed-start 4000 --kde-sets 10 \
+    python scripts/validate/validate_world.py --sets 100 --seed-start 4000 --kde-sets 10 \
         --out docs/benchmarks/validate_world_2916.csv
-    python scripts/validate_world.py --rows cut-in:fsm,lead-braking:reg157 --n-data 300 --sets 100 ...
-    python scripts/validate_world.py --summarise FILE.csv [FILE.csv ...]
+    python scripts/validate/validate_world.py --rows cut-in:fsm,lead-braking:reg157 --n-data 300 --sets 100 ...
+    python scripts/validate/validate_world.py --summarise FILE.csv [FILE.csv ...]
 """
 
 from __future__ import annotations
@@ -154,7 +154,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--markdown", action="store_true", help="with --summarise: one Markdown row per source and "
                     "driver, the estimators side by side")
     args = ap.parse_args(argv)
-    print(f"python scripts/validate_world.py {' '.join(argv if argv is not None else sys.argv[1:])}", flush=True)
+    print(f"python scripts/validate/validate_world.py {' '.join(argv if argv is not None else sys.argv[1:])}", flush=True)
     if args.summarise:
         df = pd.concat([pd.read_csv(f) for f in args.summarise], ignore_index=True)
         table = summarise(df)

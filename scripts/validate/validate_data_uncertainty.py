@@ -6,8 +6,8 @@ refits with the bandwidth kept; NF: 5 refits with new seeds), and the combined 9
 truth. A density estimator's own bias is what no interval here can hold: the table shows it as the median
 estimate over the truth.
 
-    python scripts/validate_data_uncertainty.py --density kde --datasets 50
-    python scripts/validate_data_uncertainty.py --density nf --datasets 10
+    python scripts/validate/validate_data_uncertainty.py --density kde --datasets 50
+    python scripts/validate/validate_data_uncertainty.py --density nf --datasets 10
 """
 
 from __future__ import annotations
@@ -50,7 +50,7 @@ def main(argv: list[str] | None = None) -> int:
 
     refits = args.refits or DEFAULT_BOOTSTRAP[args.density]
     world = SyntheticWorld()
-    print(f"python scripts/validate_data_uncertainty.py {' '.join(argv if argv is not None else sys.argv[1:])}")
+    print(f"python scripts/validate/validate_data_uncertainty.py {' '.join(argv if argv is not None else sys.argv[1:])}")
     t0 = time.perf_counter()
     rows = [one(world, args.density, s, args.n_data, refits) for s in range(args.datasets)]
     est = np.array([r["estimate"] for r in rows])

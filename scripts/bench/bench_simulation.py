@@ -6,7 +6,7 @@
 contender is timed the same way: the best of --repeat runs on the same set, after one untimed warm-up call.
 Then every R157 scenario x built-in driver: `envs.rollout` against its single highway-env env, side by side.
 
-    python scripts/bench_simulation.py [--n 5000] [--repeat 3] [--big 10000000] [--seed 0] [--r157-n 200000] [--r157-single 300]
+    python scripts/bench/bench_simulation.py [--n 5000] [--repeat 3] [--big 10000000] [--seed 0] [--r157-n 200000] [--r157-single 300]
 """
 
 from __future__ import annotations
