@@ -39,14 +39,14 @@ class Legend:
 
 
 def system_name(policy) -> str:
-    """The name of the system under test in a key: a built-in driver's in capitals ("rss" -> "RSS"), else the
-    policy's `name` attribute, else its class name."""
-    from envs.drivers import DRIVERS, Driver
+    """The name of the system under test in a key: a built-in driver's label ("rss" -> "RSS", "cc_human" -> "CC
+    human"), else the policy's `name` attribute, else its class name."""
+    from envs.drivers import DRIVER_LABELS, Driver
 
-    if isinstance(policy, str) and policy in DRIVERS:
-        return policy.upper()
+    if isinstance(policy, str) and policy in DRIVER_LABELS:
+        return DRIVER_LABELS[policy]
     if isinstance(policy, Driver):
-        return policy.name.upper()
+        return DRIVER_LABELS[policy.name]
     return str(getattr(policy, "name", None) or type(policy).__name__)
 
 

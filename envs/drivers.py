@@ -22,6 +22,8 @@ from envs.physics import DT_S
 
 DRIVERS: tuple[str, ...] = ("fsm", "rss", "cc_human", "reg157")
 """Names of the built-in drivers, as `controller=` and `--driver` take them."""
+DRIVER_LABELS: dict[str, str] = {"fsm": "FSM", "rss": "RSS", "cc_human": "CC human", "reg157": "Reg157"}
+"""How text and pictures name them (CC human: the careful and competent human driver of R157)."""
 FSM_ID, RSS_ID, CC_ID, REG157_ID = range(4)
 
 RULE_LANE_ENTRY = 0

@@ -66,7 +66,8 @@ def test_the_system_under_test_is_named_after_the_driver_or_the_policy():
     from envs.drivers import Driver
     from envs.fsm import FSM
 
-    assert system_name("rss") == "RSS" and system_name(Driver("reg157")) == "REG157"
+    assert system_name("rss") == "RSS" and system_name(Driver("reg157")) == "Reg157"
+    assert system_name("cc_human") == "CC human"
     assert system_name(FSM()) == "FSM"
 
     class Braking:
@@ -79,7 +80,7 @@ def test_the_system_under_test_is_named_after_the_driver_or_the_policy():
 
 
 @pytest.mark.parametrize("scenario, driver, ego", [("cut-in", "rss", "RSS"), ("cut-in", None, "FSM"),
-                                                   ("lead-braking", "cc_human", "CC_HUMAN")])
+                                                   ("lead-braking", "cc_human", "CC human")])
 def test_the_key_names_the_driver_that_drives(scenario, driver, ego):
     _, captions, info = run_frames(PARAMS[scenario], policy=driver, every=400, scenario=scenario)
     legend = info["legend"]
