@@ -154,6 +154,7 @@ def test_the_readme_idm_example_runs_as_written(tmp_path):
     assert summary["policy"] == "mypolicy:IDM" and 0 < summary["probability"] < 1
 
 
+@pytest.mark.slow  # 132 627 runs of a Python policy through the vector env: about a minute
 def test_the_documented_idm_figure_is_what_the_command_prints(tmp_path):
     """docs/controller.md quotes `assess --density kde --policy mypolicy:IDM` (raw output kept in docs/benchmarks):
     the same call today gives the same P to the printed digits (the bootstrap, left out here, re-weights the same
