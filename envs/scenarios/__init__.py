@@ -37,6 +37,18 @@ class Scenario:
     other_vehicles: tuple[str, ...]  # the vehicles beside the ego, in the env's order (road.vehicles[1:]): the key
     check_params: tuple[tuple[float, ...], ...] = ()  # two valid states with the other vehicle perceived, at which
     # a user's policy is called once before any work (scenario_risk.policy.check_policy)
+    event_words: tuple[str, str] = ()  # one event and several, as text says them ("cut-in", "cut-ins"); default
+    # "<name> event(s)"
+
+    @property
+    def event(self) -> str:
+        """One event of the scenario in words, as in 'P(collision) per cut-in'."""
+        return self.event_words[0] if self.event_words else f"{self.name} event"
+
+    @property
+    def events(self) -> str:
+        """Events of the scenario, plural: 'cut-ins', 'lead-braking events'."""
+        return self.event_words[1] if self.event_words else f"{self.name} events"
 
     def __post_init__(self) -> None:
         d = len(self.param_names)
@@ -91,6 +103,7 @@ SCENARIOS: dict[str, Scenario] = {
                       "initial gap: cut-in's rear to ego's front"),
         other_vehicles=("cut-in vehicle",),
         check_params=((30.0, 20.0, 0.8, 12.0), (25.0, 25.0, 1.0, 30.0)),
+        event_words=("cut-in", "cut-ins"),
     ),
     "cut-out": Scenario(
         "cut-out", "scenario_risk/CutOut-v0", "envs.scenarios.cut_out",

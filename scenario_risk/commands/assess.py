@@ -381,8 +381,10 @@ def _true_probability(scenario: str, driver: str) -> tuple[float, float] | None:
 
 
 def _events(scenario: str) -> str:
-    """What one row of a scenario's table is, in the plural."""
-    return "cut-ins" if scenario == "cut-in" else f"{scenario} events"
+    """What one row of a scenario's table is, in the plural (the scenario's spec)."""
+    from envs.scenarios import get_scenario
+
+    return get_scenario(scenario).events
 
 
 def _json_default(x):

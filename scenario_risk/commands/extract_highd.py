@@ -8,9 +8,6 @@ from pathlib import Path
 
 from scenario_risk.errors import InputError
 
-EVENT_WORDS = {"cut-in": ("cut-in", "cut-ins"), "cut-out": ("cut-out", "cut-outs"),
-               "lead-braking": ("lead-braking event", "lead-braking events")}  # fmt: skip
-
 
 def _speed(text: str) -> float:
     try:
@@ -52,7 +49,9 @@ def run(args: argparse.Namespace) -> int:
     # reads and checks everything before anything is written
     table = extract_highd(args.dir, progress=not args.quiet, scenario=args.scenario,
                           max_revealed_speed=args.max_revealed_speed)  # fmt: skip
-    one, many = EVENT_WORDS.get(args.scenario, (f"{args.scenario} event", f"{args.scenario} events"))
+    from envs.scenarios import get_scenario
+
+    one, many = get_scenario(args.scenario).event, get_scenario(args.scenario).events
     if table.empty:
         raise InputError(f"{args.dir}: no {one} found (nothing written)")
     write_table(table, args.out)

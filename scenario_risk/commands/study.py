@@ -147,7 +147,9 @@ def _data_name(args: argparse.Namespace, preset, data_path) -> str:
         return "the 297 real TNO cut-ins, shipped: MIT licence, (c) 2021 E. de Gelder"
     if data_path is not None:
         return str(data_path)
-    return "bundled synthetic cut-ins" if preset.scenario == "cut-in" else f"bundled synthetic {preset.scenario} events"
+    from envs.scenarios import get_scenario
+
+    return f"bundled synthetic {get_scenario(preset.scenario).events}"
 
 
 def _report_only(out: Path, preset) -> int:

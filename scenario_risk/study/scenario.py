@@ -16,13 +16,17 @@ _EXTREMES = {"cut-in": "the extreme cut-ins, fast and far or slow and close"}
 
 
 def event_name(scenario: str) -> str:
-    """One event of the scenario, as the report says 'collision probability per ...'."""
-    return "cut-in" if scenario == "cut-in" else f"{scenario} event"
+    """One event of the scenario, as the report says 'collision probability per ...' (the scenario's spec)."""
+    from envs.scenarios import get_scenario
+
+    return get_scenario(scenario).event
 
 
 def events_name(scenario: str) -> str:
-    """Events of the scenario, plural."""
-    return event_name(scenario) + "s"
+    """Events of the scenario, plural (the scenario's spec)."""
+    from envs.scenarios import get_scenario
+
+    return get_scenario(scenario).events
 
 
 def parameters(scenario: str) -> str:
