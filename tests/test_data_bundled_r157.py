@@ -106,12 +106,13 @@ def test_stored_true_risk_agrees_with_a_fresh_crude_monte_carlo(scenario, driver
 @pytest.mark.slow
 @pytest.mark.parametrize("scenario,driver", PAIRS)
 def test_stored_true_risk_holds_at_its_quoted_precision(scenario, driver):
-    """The stored P is quoted to its relative standard error (0.15-0.72 %): 10^7 fresh draws (relative s.e.
-    0.3-3 %) must find it within 4 combined standard errors, i.e. to 1-5 % (the fast test above: 4-33 %)."""
+    """The stored P is quoted to its relative standard error (0.15-0.72 %): at least 10^7 fresh draws, more where P
+    is small (relative s.e. at most 1.05 %), must find it within 4 combined standard errors, i.e. to within 5 %
+    (the fast test above: 4-33 %)."""
     w = world(scenario)
     p = w.true_probability_of(driver)
-    fresh = crude_monte_carlo(w, 10_000_000, seed=20261219, chunk=1_000_000,
-                              simulate=driver_collisions(scenario, driver))
+    n = max(10_000_000, math.ceil(1 / (p * 0.0105**2) / 1_000_000) * 1_000_000)  # lead braking, Reg157: 3.1e7
+    fresh = crude_monte_carlo(w, n, seed=20261219, chunk=1_000_000, simulate=driver_collisions(scenario, driver))
     se = math.hypot(fresh.std_error, w.true_std_error_of(driver))
     assert 4 * se / p < 0.05
     assert abs(fresh.probability - p) < 4 * se
