@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import json
-import os
 import subprocess
 import sys
 import textwrap
@@ -86,11 +85,12 @@ def test_each_mistake_gets_its_own_message(policy_dir, spec, needle):
     assert needle in str(info.value) and "\n" not in str(info.value)
 
 
-def _assess(args, cwd, subprocess_run=False):
-    """`scenario-risk assess` in folder cwd: as a user runs it (subprocess_run) or in this process (quicker)."""
+def _assess(args, cwd, subprocess_run=False, budget=SMALL):
+    """`scenario-risk assess` in folder cwd: as a user runs it (subprocess_run) or in this process (quicker);
+    budget: the options before args (default the small test budget)."""
     if subprocess_run:
         env = {"PYTHONPATH": str(ROOT), "PATH": "/usr/bin:/bin"}
-        return subprocess.run([sys.executable, "-m", "scenario_risk", "assess", *SMALL, *args], capture_output=True,
+        return subprocess.run([sys.executable, "-m", "scenario_risk", "assess", *budget, *args], capture_output=True,
                               text=True, cwd=cwd, env=env)
     import contextlib
     import io
@@ -104,7 +104,7 @@ def _assess(args, cwd, subprocess_run=False):
     os.chdir(cwd)
     try:
         with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
-            rc = main(["assess", *SMALL, *args])
+            rc = main(["assess", *budget, *args])
     finally:
         os.chdir(here)
         sys.modules.pop("mypolicy", None)
@@ -166,24 +166,10 @@ def test_the_documented_idm_figure_is_what_the_command_prints(tmp_path):
     quoted = re.search(r"P\(collision\) per cut-in = ([0-9.]+)",
                        (ROOT / "docs/benchmarks/readme_policy_idm.txt").read_text(encoding="utf-8")).group(1)
     assert f"`P(collision) per cut-in = {quoted}`" in (ROOT / "docs/controller.md").read_text(encoding="utf-8")
-    here = os.getcwd()
-    sys.modules.pop("mypolicy", None)
-    os.chdir(tmp_path)
-    try:
-        from scenario_risk.cli import main
-
-        import contextlib
-        import io
-
-        out = io.StringIO()
-        with contextlib.redirect_stdout(out):
-            rc = main(["assess", "--density", "kde", "--policy", "mypolicy:IDM", "--bootstrap", "0", "--quiet",
-                       "--json"])
-    finally:
-        os.chdir(here)
-        sys.modules.pop("mypolicy", None)
-    assert rc == 0
-    assert f"{json.loads(out.getvalue())['probability']:.{len(quoted) - 2}f}" == quoted
+    proc = _assess(["--density", "kde", "--policy", "mypolicy:IDM"], tmp_path,
+                   budget=["--bootstrap", "0", "--quiet", "--json"])
+    assert proc.returncode == 0, proc.stderr
+    assert f"{json.loads(proc.stdout)['probability']:.{len(quoted) - 2}f}" == quoted
 
 
 def test_the_policy_check_uses_the_scenarios_own_observation():

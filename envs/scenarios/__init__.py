@@ -35,7 +35,7 @@ class Scenario:
     vector_entry_point: str  # the native vector env class
     param_labels: tuple[str, ...]  # each parameter in words, without its unit (that is `units`): axes, tables
     other_vehicles: tuple[str, ...]  # the vehicles beside the ego, in the env's order (road.vehicles[1:]): the key
-    check_params: tuple[tuple[float, ...], ...] = ()  # two valid states with the other vehicle perceived, at which
+    check_params: tuple[tuple[float, ...], ...]  # two valid states with the other vehicle perceived, at which
     # a user's policy is called once before any work (scenario_risk.policy.check_policy)
     event_words: tuple[str, str] = ()  # one event and several, as text says them ("cut-in", "cut-ins"); default
     # "<name> event(s)"

@@ -14,6 +14,8 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
+from scenario_risk.study.metrics import holds_truth, with_truth
+
 
 __all__ = ["FIGURES", "plot_metric", "write_figures", "plot_world", "write_world_figure"]
 
@@ -121,7 +123,7 @@ def plot_world(table: pd.DataFrame, axes=None):
 
     if axes is None:
         _, axes = plt.subplots(1, 2, figsize=(11, 4.2))
-    t = table[np.isfinite(table["true_probability"].to_numpy(dtype=float))]
+    t = with_truth(table)
     for est, (label, color) in WORLD_STYLE.items():
         g = t[t["estimator"] == est]
         if g.empty:
@@ -130,8 +132,7 @@ def plot_world(table: pd.DataFrame, axes=None):
         q = ratio.quantile([0.25, 0.5, 0.75]).unstack()
         axes[0].plot(q.index, q[0.5], color=color, label=label)
         axes[0].fill_between(q.index, q[0.25], q[0.75], color=color, alpha=0.15, lw=0)
-        cover = ((g["ci_low"] <= g["true_probability"]) & (g["true_probability"] <= g["ci_high"]))
-        share = 100 * cover.groupby(g["fraction"]).mean()
+        share = 100 * holds_truth(g).groupby(g["fraction"]).mean()
         axes[1].plot(share.index, share.to_numpy(), color=color, marker=".", label=label)
     axes[0].axhline(1.0, color="k", lw=1)
     highest = [np.nanmax(np.asarray(line.get_ydata(), dtype=float)) for line in axes[0].get_lines()]
@@ -152,7 +153,7 @@ def plot_world(table: pd.DataFrame, axes=None):
 def write_world_figure(table: pd.DataFrame, out: str | Path, title: str = "") -> list[Path] | None:
     """fig_world.png / .pdf into `out` where the table has a truth and the contenders; None (nothing written)
     otherwise."""
-    t = table[np.isfinite(table["true_probability"].to_numpy(dtype=float))] if "true_probability" in table else table
+    t = with_truth(table) if "true_probability" in table else table
     if t.empty or not t["estimator"].isin(("smoothed", "empirical")).any():
         return None
     import matplotlib

@@ -8,7 +8,7 @@ from __future__ import annotations
 import numpy as np
 from scipy import stats
 
-__all__ = ["maximal", "pareto_front", "mean_log_likelihood", "mann_whitney"]
+__all__ = ["maximal", "pareto_front", "mean_log_likelihood", "mann_whitney", "with_truth", "holds_truth"]
 
 _CHUNK = 512  # query rows per broadcast block: memory O(_CHUNK n d) booleans
 
@@ -57,3 +57,13 @@ def mann_whitney(a: np.ndarray, b: np.ndarray) -> float:
     if np.ptp(np.concatenate([a, b])) == 0:
         return 1.0
     return float(stats.mannwhitneyu(a, b, alternative="two-sided").pvalue)
+
+
+def with_truth(table):
+    """The rows of a study table whose true P is known (a finite `true_probability`)."""
+    return table[np.isfinite(table["true_probability"].to_numpy(dtype=float))]
+
+
+def holds_truth(rows):
+    """Per row, whether its 95 % interval [ci_low, ci_high] holds the true P (a boolean Series)."""
+    return (rows["ci_low"] <= rows["true_probability"]) & (rows["true_probability"] <= rows["ci_high"])

@@ -12,6 +12,7 @@ import numpy as np
 import pandas as pd
 
 from scenario_risk.study.figures import ALPHA, FIGURES
+from scenario_risk.study.metrics import holds_truth, with_truth
 from scenario_risk.study.scenario import describe, event_name, extremes
 
 __all__ = ["PAPER", "findings", "headline", "holm", "min_u_test_p", "render", "terms", "write_report"]
@@ -356,7 +357,7 @@ def world_table(table: pd.DataFrame) -> str | None:
     """Every contender's P against the world's true P (where the study's data come from a known world): per
     estimator, over all units and at the largest fraction, the median P / true P, the share of units whose 95 %
     interval holds the truth, and the median log-width of that interval (ln high / low). None without a truth."""
-    t = table[np.isfinite(table["true_probability"].to_numpy(dtype=float))]
+    t = with_truth(table)
     if t.empty:
         return None
     top = t["fraction"].max()
@@ -366,7 +367,7 @@ def world_table(table: pd.DataFrame) -> str | None:
 
     def cells(g: pd.DataFrame) -> str:
         r = g["probability"] / g["true_probability"]
-        cover = (g["ci_low"] <= g["true_probability"]) & (g["true_probability"] <= g["ci_high"])
+        cover = holds_truth(g)
         lo = np.maximum(g["ci_low"].to_numpy(dtype=float), 1e-300)
         w = np.log(np.maximum(g["ci_high"].to_numpy(dtype=float), 1e-300) / lo)
         return f"{r.median():.3g} | {100 * cover.mean():.0f} % | {np.median(w):.2f}"
@@ -382,7 +383,7 @@ def world_table(table: pd.DataFrame) -> str | None:
 def world_by_fraction(table: pd.DataFrame) -> str | None:
     """Per fraction and contender: median P / true P and, in brackets, the share of units whose 95 % interval holds
     the truth (the numbers behind fig_world). None without a truth or without the contenders."""
-    t = table[np.isfinite(table["true_probability"].to_numpy(dtype=float))]
+    t = with_truth(table)
     present = [e for e in WORLD_ORDER if (t["estimator"] == e).any()]
     if t.empty or not {"smoothed", "empirical"} & set(present):
         return None
@@ -393,7 +394,7 @@ def world_by_fraction(table: pd.DataFrame) -> str | None:
         for e in present:
             h = g[g["estimator"] == e]
             r = (h["probability"] / h["true_probability"]).median()
-            cover = ((h["ci_low"] <= h["true_probability"]) & (h["true_probability"] <= h["ci_high"])).mean()
+            cover = holds_truth(h).mean()
             cells.append(f"{r:.2f} ({100 * cover:.0f} %)" if len(h) else "")
         lines.append(f"| {_pct(f)} | " + " | ".join(cells) + " |")
     return "\n".join(lines)
