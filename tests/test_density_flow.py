@@ -287,3 +287,18 @@ def test_kernel_compilation_is_announced_once(tmp_path) -> None:
     assert first.returncode == second.returncode == 0
     assert first.stderr.count("compiling the flow kernels once for d=1") == 1
     assert "compiling" not in second.stderr
+
+
+def test_above_the_compiled_dimension_auto_is_the_torch_trainer_and_sampler() -> None:
+    # the oracle: trainer="torch" itself; same data and seed give the same model bit for bit, and the samples
+    # are the torch inverse's at the same base draws
+    d = T.COMPILED_MAX_D + 1
+    X = np.random.default_rng(0).normal(size=(60, d))
+    settings = FlowSettings(n_init=1, max_iter=15, patience=5)
+    (auto,), (torch_fit,) = fit_flows([X], [3], settings=settings), fit_flows([X], [3], settings=settings,
+                                                                              trainer="torch")
+    for a, b in zip(auto.params_, torch_fit.params_):
+        for key in a:
+            assert torch.equal(a[key], b[key]), key
+    z = np.random.default_rng(5).standard_normal((7, d))
+    np.testing.assert_array_equal(auto.sample(7, 5), auto._sample_torch(z))

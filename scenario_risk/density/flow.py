@@ -20,7 +20,7 @@ import torch
 from scenario_risk.density import flow_eval
 from scenario_risk.density.base import Density, as_generator, check_count, check_query
 from scenario_risk.density.flow_model import _BN_EPS, FlowSettings, _bn_weight, _flat, _flow_log_prob, _flow_sample
-from scenario_risk.density.flow_training import FittedFlow, train_flows
+from scenario_risk.density.flow_training import COMPILED_MAX_D, FittedFlow, train_flows
 from scenario_risk.errors import InputError
 
 __all__ = ["NormalizingFlow", "FlowSettings", "fit_flows"]
@@ -54,8 +54,9 @@ def fit_flows(
             sets); None: all in one run.
         trainer: "torch" (one batched torch model on ``device``), "numba" (a fused per-member CPU kernel with a
             hand-derived backward pass, members in parallel threads, no padding), or "auto". Both run the same model, split,
-            initialisation and protocol; only the dropout noise streams differ. "auto": numba on the CPU (measured
-            much faster there: no per-operation overhead, members in parallel), torch on other devices.
+            initialisation and protocol; only the dropout noise streams differ. "auto": numba on the CPU up to
+            d = COMPILED_MAX_D (measured much faster there: no per-operation overhead, members in parallel; above it
+            the generated code takes too long to compile, flow_training.COMPILED_MAX_D), torch otherwise.
         progress: a progress bar on stderr while training (only on a terminal): members trained, and the
             iteration the running ones have reached.
 
@@ -161,12 +162,12 @@ class NormalizingFlow(Density):
     def sample(self, n: int, rng: np.random.Generator | int | None = None) -> np.ndarray:
         """n draws (n, d): standard-normal base draws from rng pushed through the inverse flow.
 
-        On the CPU the compiled inverse (flow_eval) runs; it equals the torch inverse `_flow_sample` (kept as the
-        tests' oracle, and used on other devices) to float64 rounding."""
+        On the CPU up to d = COMPILED_MAX_D the compiled inverse (flow_eval) runs; it equals the torch inverse
+        `_flow_sample` (kept as the tests' oracle, and used above that d and on other devices) to float64 rounding."""
         self._check_fitted()
         n = check_count(n)
         z = as_generator(rng).standard_normal((n, self.d_))
-        if self.running_.device.type == "cpu":
+        if self.running_.device.type == "cpu" and self.d_ <= COMPILED_MAX_D:
             return flow_eval.sample_from_base(self._eval_state(), z)
         return self._sample_torch(z)
 

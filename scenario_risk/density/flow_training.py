@@ -35,7 +35,14 @@ from scenario_risk.density.flow_model import (FlowSettings, Params, _flat, _flow
 from scenario_risk.density.flow_numba_trainer import _train_numba
 from scenario_risk.errors import InputError
 
-__all__ = ["FittedFlow", "train_flows"]
+__all__ = ["FittedFlow", "train_flows", "COMPILED_MAX_D"]
+
+COMPILED_MAX_D = 8
+"""Largest d for which trainer="auto" (and the CPU sampler, flow.NormalizingFlow.sample) uses the generated,
+compiled kernels; above it the torch trainer (and the torch inverse) run. Why: the generated code is straight-line
+MADE code, whose size grows as d^2 and LLVM's compile time faster (measured on this 2-core machine under load: about
+a minute at d = 4, 27 min at d = 8, 95 min at d = 12, unfinished after 80 min at d = 20; once per machine and
+shape). Cached, the compiled trainer fits 3.4-20 x faster than torch's (d = 4, 8, 12; n = 1000, 3000)."""
 
 _ADAM_BETAS = (0.9, 0.999)
 _ADAM_EPS = 1e-8
@@ -191,7 +198,7 @@ def train_flows(
     dev = _resolve_device(device)
     if trainer not in ("auto", "numba", "torch"):
         raise InputError(f"fit_flows trainer: expected 'auto', 'numba' or 'torch', got {trainer!r}")
-    use_numba = trainer == "numba" or trainer == "auto" and dev.type == "cpu"
+    use_numba = trainer == "numba" or trainer == "auto" and dev.type == "cpu" and d <= COMPILED_MAX_D
     if use_numba and dev.type != "cpu":
         raise InputError(f"fit_flows: the numba trainer runs on the CPU only, device is {device!r}")
     per_run = len(data) if max_members is None else max(1, int(max_members) // settings.n_init)

@@ -34,20 +34,22 @@ from scenario_risk.validation.analytic import Problem, crude_runs_for, gaussian_
 KEY = ["d", "proposal", "P", "seed"]
 
 
-def run_one(d: int, proposal: str, p: float, seed: int, rel_error: float) -> dict:
-    """One estimate of the corner's P in d dimensions with the given proposal: its row."""
+def run_one(d: int, proposal: str, p: float, seed: int, rel_error: float, max_simulations: int | None = None) -> dict:
+    """One estimate of the corner's P in d dimensions with the given proposal (at most max_simulations): its row."""
     problem = Problem("corner", p, gaussian_exposure(d))
     t0 = time.perf_counter()
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", RiskWarning)
         est = Assessor(simulator=problem).estimate(problem.density, seed=seed, rel_error=rel_error,
-                                                   options=Adaptive(proposal=proposal))
+                                                   options=Adaptive(proposal=proposal),
+                                                   max_simulations=max_simulations)
     lo, hi = est.ci
     return {"d": d, "proposal": proposal, "P": p, "seed": seed, "estimate": est.probability,
             "std_error": est.std_error, "ci_low": lo, "ci_high": hi, "covered": bool(lo <= p <= hi),
             "reliable": est.reliable, "pareto_k": est.pareto_k, "collisions_is": est.collisions_is,
             "n_simulations": est.n_simulations, "n_final": est.n_final, "rel_half_width": est.rel_half_width,
-            "target_met": est.target_met, "target": rel_error, "seconds": time.perf_counter() - t0}
+            "target_met": est.target_met, "target": rel_error, "max_simulations": max_simulations or 10**7,
+            "seconds": time.perf_counter() - t0}
 
 
 def summarise(runs: pd.DataFrame) -> pd.DataFrame:
@@ -59,7 +61,7 @@ def summarise(runs: pd.DataFrame) -> pd.DataFrame:
         sims = g["n_simulations"].median()
         target = g["target"].iloc[0]
         rows.append({
-            "d": d, "proposal": proposal, "P": p, "seeds": len(g),
+            "d": d, "proposal": proposal, "P": p, "seeds": len(g), "cap": g["max_simulations"].iloc[0],
             "coverage %": 100 * g["covered"].mean(),
             "mean/truth": ratio.mean(),
             "z of mean": (g["estimate"].mean() - p) / sem if sem > 0 else float("nan"),
@@ -105,6 +107,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--rel-error", type=float, default=0.1, help="precision target R (default 0.1)")
     ap.add_argument("--seeds", type=int, default=50)
     ap.add_argument("--first-seed", type=int, default=20_000, help="seeds first-seed .. first-seed + seeds - 1")
+    ap.add_argument("--max-simulations", type=int, default=None,
+                    help="cap on one run's simulations (default the Assessor's, 1e7); a run it stops misses the "
+                         "target (the 'target met' column)")
     ap.add_argument("--csv", help="append every run to this CSV file; runs already in it are skipped")
     ap.add_argument("--max-minutes", type=float, default=None,
                     help="start no run after this many minutes (the table then has the seeds that fit)")
@@ -128,7 +133,7 @@ def main(argv: list[str] | None = None) -> int:
             for proposal in args.proposal:
                 if (d, proposal, args.p, seed) in done:
                     continue
-                row = run_one(d, proposal, args.p, seed, args.rel_error)
+                row = run_one(d, proposal, args.p, seed, args.rel_error, args.max_simulations)
                 rows.append(row)
                 print(f"seed {seed} d={d} {proposal}: P/truth {row['estimate'] / args.p:.3f}, covered "
                       f"{row['covered']}, {row['n_simulations']} simulations ({row['n_final']} final), "
