@@ -163,7 +163,7 @@ class Assessor:
         crude_limit: int | None = None,
     ):
         from envs.drivers import driver_id
-        from envs.scenarios import get_scenario
+        from envs.scenarios import DEFAULT_SCENARIO, get_scenario
 
         given = [name for name, v in (("simulator", simulator), ("driver", driver), ("policy", policy)) if v is not None]
         if len(given) > 1:
@@ -173,7 +173,7 @@ class Assessor:
         if built_in:
             spec = get_scenario(scenario)  # ValueError naming the known scenarios
             self.scenario = spec.name
-        elif scenario != "cut-in":
+        elif scenario != DEFAULT_SCENARIO:  # scenario= given beside a simulator (the default is no choice)
             raise ValueError("scenario= names a built-in scenario; a user simulator defines its own (drop scenario=)")
         else:
             self.scenario = None

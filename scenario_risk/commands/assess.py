@@ -37,7 +37,7 @@ RUNS_FILE, SUMMARY_FILE, PLOT_FILE = "runs.parquet", "summary.json", "assessment
 
 def register(subparsers) -> None:
     from envs.drivers import DRIVERS
-    from envs.scenarios import SCENARIOS
+    from envs.scenarios import DEFAULT_SCENARIO, SCENARIOS
 
     p = subparsers.add_parser(
         "assess",
@@ -51,8 +51,8 @@ def register(subparsers) -> None:
         "the paper's exposure density and estimates P under it by crude Monte Carlo and importance sampling. "
         "Beside either, the data points simulated themselves (k of n collide).",
     )
-    p.add_argument("--scenario", choices=tuple(SCENARIOS), default="cut-in",
-                   help="the scenario: its parameters, simulation and bundled data (default cut-in)")
+    p.add_argument("--scenario", choices=tuple(SCENARIOS), default=DEFAULT_SCENARIO,
+                   help=f"the scenario: its parameters, simulation and bundled data (default {DEFAULT_SCENARIO})")
     p.add_argument("--data", type=Path, default=None,
                    help="parameter table of that scenario, .csv or .parquet (default: the scenario's bundled set)")
     p.add_argument("--lateral-speed", type=positive_speed, default=None, metavar="V",
@@ -182,7 +182,7 @@ def run(args: argparse.Namespace) -> int:
     check_out(args.out)
     policy = _policy(args.policy, args.scenario)
     fixed = None
-    if args.lateral_speed is not None and args.scenario != "cut-in":
+    if args.lateral_speed is not None and not _data_spec(args.scenario).fixed_lateral_speed:
         raise InputError(f"--lateral-speed is for the cut-in only, not the {args.scenario} scenario")
     if args.lateral_speed is not None:
         from scenario_risk.fixed_lateral_speed import FixedLateralSpeed
@@ -238,7 +238,7 @@ def run(args: argparse.Namespace) -> int:
         "lateral_speed": args.lateral_speed,
     })
     if fixed is not None:  # the FSM in the cut-in, through its own simulator at the fixed lateral speed
-        summary["scenario"], summary["driver"] = "cut-in", "fsm"
+        summary["scenario"], summary["driver"] = args.scenario, "fsm"
     _name_the_system_and_its_truth(summary, args, policy)
     if args.out is not None:
         summary["files"] = {k: str(args.out / f) for k, f in
@@ -294,7 +294,7 @@ def _run_smoothed(args, X, policy, fixed, progress, say, t_start) -> int:
         message = disagreement(est.ci, est.empirical, "the answer's")
         warn = [message] if message else []
     summary.update({
-        "density": "smoothed", "scenario": "cut-in" if fixed is not None else args.scenario,
+        "density": "smoothed", "scenario": args.scenario,
         "driver": "fsm" if fixed is not None else (None if policy is not None else (args.driver or "fsm")),
         "data": "bundled" if args.data is None else str(args.data), "n_data": int(len(X)),
         "n_mc": est.n_simulations, "n_is": 0, "n_simulations": est.n_simulations,
@@ -314,8 +314,7 @@ def _run_smoothed(args, X, policy, fixed, progress, say, t_start) -> int:
 
 
 def _smoothed_text(est, summary: dict, args) -> str:
-    per = (f"cut-in at the fixed lateral speed {args.lateral_speed:g} m/s" if args.lateral_speed is not None
-           else "cut-in" if args.scenario == "cut-in" else f"{args.scenario} event")
+    per = _per_event(args)
     lo, hi = est.ci
     h1, h2 = est.bandwidths
     sim_hw = "" if not est.probability > 0 else f" (+-{100 * est.sim_rel_half_width:.1f} %)"
@@ -391,6 +390,28 @@ def _events(scenario: str) -> str:
     return get_scenario(scenario).events
 
 
+def _event(scenario: str) -> str:
+    """One event of the scenario in words, as in 'P(collision) per cut-in' (the scenario's spec)."""
+    from envs.scenarios import get_scenario
+
+    return get_scenario(scenario).event
+
+
+def _per_event(args: argparse.Namespace) -> str:
+    """What P is per, in words: one event of the scenario, at the fixed lateral speed where one is given."""
+    event = _event(args.scenario)
+    if args.lateral_speed is None:
+        return event
+    return f"{event} at the fixed lateral speed {args.lateral_speed:g} m/s"
+
+
+def _data_spec(scenario: str):
+    """The data side of the scenario (scenario_risk.data.spec.ScenarioData)."""
+    from scenario_risk.data.spec import scenario_data
+
+    return scenario_data(scenario)
+
+
 def _json_default(x):
     if isinstance(x, float) and not math.isfinite(x):
         return None
@@ -401,8 +422,7 @@ def _json_default(x):
 
 def _text(est, summary: dict, args) -> str:
     scenario = args.scenario
-    per = (f"cut-in at the fixed lateral speed {args.lateral_speed:g} m/s" if args.lateral_speed is not None
-           else "cut-in" if scenario == "cut-in" else f"{scenario} event")
+    per = _per_event(args)
     lines = [f"data: {summary['data']} ({summary['n_data']} {_events(scenario)}); density: {args.density} "
              f"(fitted in {summary['fit_seconds']:.1f} s); estimated in {summary['estimate_seconds']:.1f} s",
              f"scenario: {scenario}; system under test: {summary['policy']}",
@@ -429,8 +449,7 @@ def _write(out: Path, est, summary: dict, args) -> None:
         title = assessment_title(est, args.density.upper() if args.density == "kde" else "normalizing flow",
                                  summary.get("true_probability"),
                                  None if summary.get("policy") == "fsm" else summary.get("policy"))
-        if args.scenario != "cut-in":
-            title = title.replace("per cut-in", f"per {args.scenario} event", 1)
+        title = title.replace("per cut-in", f"per {_event(args.scenario)}", 1)  # the cut-in's own: unchanged
         fig = plot_assessment(runs, title=title, weight_cap=weight_cap(est))
         fig.savefig(tmp / PLOT_FILE, dpi=110)
         (tmp / SUMMARY_FILE).write_text(json.dumps(summary, indent=2, allow_nan=False, default=_json_default) + "\n",
