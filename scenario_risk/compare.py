@@ -244,7 +244,9 @@ def _answer(v: str, low: float, high: float) -> str:
 # The comparison
 
 
-def _check_drivers(drivers: Sequence[str], reference: str, known: Sequence[str] | None) -> tuple[str, ...]:
+def check_drivers(drivers: Sequence[str], reference: str, known: Sequence[str] | None) -> tuple[str, ...]:
+    """The drivers of a comparison as a tuple: at least two, none twice, each in `known` (None: any name), the
+    reference among them; ValueError naming the first problem. Shared by `compare` and `compare_data`."""
     if isinstance(drivers, str):
         raise ValueError("drivers must be a sequence of names, e.g. ('fsm', 'cc_human'), not one string")
     drivers = tuple(drivers)
@@ -359,7 +361,7 @@ def _check_request(drivers, reference, pairing, scenario, simulators, policies, 
     clash = sorted(set(policies) & set(DRIVERS))
     if clash:
         raise ValueError(f"a policy may not take a built-in driver's name: {', '.join(clash)}")
-    drivers = _check_drivers(drivers, reference, tuple(simulators) if simulators else DRIVERS + tuple(policies))
+    drivers = check_drivers(drivers, reference, tuple(simulators) if simulators else DRIVERS + tuple(policies))
     target = check_rel_error(rel_error)
     if target is None:
         raise ValueError("rel_error must be a number between 0 and 1 (exclusive), got None")

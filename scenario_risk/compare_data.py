@@ -24,7 +24,7 @@ import pandas as pd
 
 from scenario_risk import sampling
 from scenario_risk.compare import (DEFAULT_REFERENCE, DEFAULT_REL_ERROR, TABLE_COLUMNS, Comparison, RatioInterval,
-                                   _check_drivers, paired_ratio_interval, verdict)
+                                   check_drivers, paired_ratio_interval, verdict)
 from scenario_risk.empirical import Empirical
 
 
@@ -106,7 +106,7 @@ def smoothed_comparison(X: np.ndarray, scenario: str = "cut-in",
     from scenario_risk.smoothed import DEFAULT_MAX_SIMULATIONS, smoothed_estimate
 
     policies = dict(policies or {})
-    drivers = _check_drivers(drivers, reference, DRIVERS + tuple(policies))
+    drivers = check_drivers(drivers, reference, DRIVERS + tuple(policies))
     cap = DEFAULT_MAX_SIMULATIONS if max_simulations is None else int(max_simulations)
     assessors = _assessors(scenario, drivers, policies, progress)
     est = {d: smoothed_estimate(a.simulate, X, valid=a.valid, seed=seed, rel_error=rel_error, max_simulations=cap,
