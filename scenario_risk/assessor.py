@@ -50,7 +50,7 @@ import numpy as np
 import pandas as pd
 
 from scenario_risk import sampling
-from scenario_risk.bootstrap import bootstrap_probabilities
+from scenario_risk.bootstrap import Refit, bootstrap_probabilities, refitter
 from scenario_risk.empirical import Empirical, disagreement
 from scenario_risk.importance import (defensive_mixture, default_importance_density, flow_proposal,
                                       log_deterministic_mixture)
@@ -94,7 +94,7 @@ class _Request:
     seed: int | None
     n_bootstrap: int
     data: np.ndarray | None
-    refit: Callable[[np.ndarray], Density] | None
+    refit: Refit | None  # resample -> fitted density (`bootstrap.refitter`); None without bootstrap
 
 
 @dataclass(frozen=True)
@@ -259,7 +259,7 @@ class Assessor:
         max_simulations: int | None = None,
         n_bootstrap: int = 0,
         data: np.ndarray | None = None,
-        refit: Callable[[np.ndarray], Density] | None = None,
+        refit: Refit | Any | None = None,
         empirical: bool = False,
     ) -> RiskEstimate:
         """P(collision) for x ~ density truncated to the valid set.
@@ -273,8 +273,12 @@ class Assessor:
         half-width is rel_error * P, grown until it is at most that (default for "auto": 0.05; None for the
         others: the fixed budget);
         max_simulations: cap on all runs (default 1e7); target_met says whether the target was reached.
-        n_bootstrap, data, refit: data uncertainty: refit(resample of data) B times and re-weight the same final
-        runs with each refitted density (data: the (m, d) sample the density was fitted on).
+        n_bootstrap, data, refit: data uncertainty: the density refitted on n_bootstrap resamples of data (the
+        (m, d) sample it was fitted on), the same final runs re-weighted with each. refit None (default): an
+        unfitted clone of the density fitted on each resample (scikit-learn's convention, `density.clone`; needs
+        get_params); an estimator: a clone of it fitted instead (``KDE(bandwidth=kde.loo_bandwidth_)`` keeps the
+        full-data bandwidth, as `assess` does); a function resample -> fitted density: called as is. A given refit
+        wins over the density's clone (`bootstrap.refitter`).
         empirical: also simulate the m data points themselves (m more runs, not in n_simulations): est.empirical,
         "k of m collide" with its exact interval, and a warning where it and the widest interval do not overlap.
         """
@@ -308,11 +312,13 @@ class Assessor:
             raise ValueError(f"max_simulations ({cap}) is below the crude Monte Carlo stage (n_mc = {budget.n_mc})")
         if method != "auto" and cap < budget.n_mc + budget.n_is:
             raise ValueError(f"max_simulations ({cap}) is below the budget n_mc + n_is = {budget.n_mc + budget.n_is}")
-        if n_bootstrap < 0 or (n_bootstrap > 0 and (data is None or refit is None)):
-            raise ValueError("n_bootstrap > 0 needs the data and a refit function")
+        if n_bootstrap < 0 or (n_bootstrap > 0 and data is None):
+            raise ValueError("n_bootstrap > 0 needs the data the density was fitted on (data=) to refit it on "
+                             "resamples (refit=: how, by default a clone of the density)")
+        refit_fn = refitter(refit, density) if n_bootstrap > 0 else None
         seed_value = seed if isinstance(seed, (int, np.integer)) else None
         return _Request(density, method, budget, options, target, cap, sampling.as_rng(seed), seed_value,
-                        n_bootstrap, data, refit)
+                        n_bootstrap, data, refit_fn)
 
     def _with_empirical(self, est: RiskEstimate, data: np.ndarray) -> RiskEstimate:
         """est with the data points simulated themselves (those in the valid set), and a warning where that

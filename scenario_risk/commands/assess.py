@@ -133,12 +133,13 @@ def _fitter(kind: str, seed: int, progress: bool = False):
 
 
 def _refitter(kind: str, density, seed: int):
-    """Bootstrap refits, unfitted clones of the fitted density: the KDE with the full-data bandwidth kept (cheap);
-    the flow with new seeds."""
+    """Assessor.estimate's refit= for the bootstrap: the KDE as an unfitted estimator with the full-data bandwidth
+    kept (cheap; the bootstrap fits a clone of it on each resample); the flow, a clone of it with a new seed for
+    each refit (seed + 1, seed + 2, ...), which one estimator's hyper-parameters cannot say, so a function."""
     from scenario_risk.density import clone
 
     if kind == "kde":
-        return lambda X: clone(density).set_params(bandwidth=density.loo_bandwidth_).fit(X)
+        return clone(density).set_params(bandwidth=density.loo_bandwidth_)
     seeds = iter(range(seed + 1, seed + 1_000_000))
     return lambda X: clone(density).set_params(seed=next(seeds)).fit(X)
 
