@@ -40,7 +40,9 @@ PROPOSALS = ("kde", "flow")  # Adaptive.proposal: the main component of the impo
 
 @dataclass(frozen=True)
 class Adaptive:
-    """Options of the adaptive (staged, defensive) importance sampling."""
+    """Options of the adaptive (staged, defensive) importance sampling: the stages, the mixture shares of the
+    importance density, its kernels, and `proposal` ("kde", or "flow": a normalizing flow fitted on the same
+    collisions takes the final density's KDE share; `scenario-risk assess --proposal flow`)."""
 
     stage_fraction: float = 0.1  # each adaptation stage draws this fraction of n_is
     max_stages: int = 5  # adaptation stages at most; the final stage keeps the rest (>= half of n_is)
