@@ -344,19 +344,26 @@ def _totals(drivers, scenarios=("cut-in",), scale=1.0):
             for i, d in enumerate(drivers) for kind, p in (("collision", 4e-3), ("injury", 1e-3))}
 
 
-@pytest.mark.parametrize("drivers, bias_aware", [(["fsm"], True), (["fsm"], False), (["fsm", "rss", "reg157"], True)])
-def test_every_marker_of_the_rates_figure_has_its_own_tick_naming_it(drivers, bias_aware):
+def _smoothed_points(drivers, scale=0.8):
+    return {key: {"expected": t.expected * scale, "ci_low": t.ci()[0] * scale, "ci_high": t.ci()[1] * scale}
+            for key, t in _totals(drivers).items()}
+
+
+@pytest.mark.parametrize("drivers, bias_aware, smoothed", [(["fsm"], True, True), (["fsm"], False, False),
+                                                           (["fsm"], False, True), (["fsm", "rss", "reg157"], True, True)])
+def test_every_marker_of_the_rates_figure_has_its_own_tick_naming_it(drivers, bias_aware, smoothed):
     from scenario_risk.rate.figures import plot_rates
     from scenario_risk.rate.rates import human_rate
 
     tot = _totals(drivers)
-    fig = plot_rates(tot, human_rate("km"), _totals(drivers, scale=1.3) if bias_aware else None)
+    fig = plot_rates(tot, human_rate("km"), _totals(drivers, scale=1.3) if bias_aware else None,
+                     _smoothed_points(drivers) if smoothed else None)
     ax = fig.axes[0]
     ticks = ax.get_xticks()
     labels = [t.get_text() for t in ax.get_xticklabels()]
     markers = sorted(float(line.get_xdata()[0]) for line in ax.get_lines()
-                     if line.get_marker() in ("o", "v") and len(line.get_xdata()) == 1)
-    per_driver = 4 if bias_aware else 2
+                     if line.get_marker() in ("o", "v", "D") and len(line.get_xdata()) == 1)
+    per_driver = 2 * (1 + bias_aware + smoothed)
     assert len(markers) == len(ticks) == len(labels) == per_driver * len(drivers)
     assert list(ticks) == markers  # one tick under each marker, none between them
     assert len(set(labels)) == len(labels)
@@ -365,3 +372,18 @@ def test_every_marker_of_the_rates_figure_has_its_own_tick_naming_it(drivers, bi
         assert all(label.startswith(f"{d}\n") for label in mine)
         assert sum("injury" in label for label in mine) == per_driver // 2
         assert sum("bias-aware" in label for label in mine) == (2 if bias_aware else 0)
+        assert sum("smoothed" in label for label in mine) == (2 if smoothed else 0)
+        if smoothed:  # the default first in each kind's group
+            assert "smoothed" in mine[0] and "smoothed" in mine[per_driver // 2]
+
+
+def test_the_rates_figure_draws_the_smoothed_totals_where_they_are():
+    # the oracle: the values given; the diamond at the smoothed expected value, its bar the propagated interval
+    from scenario_risk.rate.figures import plot_rates
+    from scenario_risk.rate.rates import human_rate
+
+    points = _smoothed_points(["fsm"])
+    ax = plot_rates(_totals(["fsm"]), human_rate("km"), None, points).axes[0]
+    diamonds = [line for line in ax.get_lines() if line.get_marker() == "D"]
+    got = sorted(float(line.get_ydata()[0]) for line in diamonds)
+    assert got == pytest.approx(sorted(p["expected"] * 1e6 for p in points.values()), rel=1e-12)

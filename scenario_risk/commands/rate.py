@@ -168,7 +168,8 @@ def run(args: argparse.Namespace) -> int:
     if args.out is not None:
         summary["files"] = {k: str(args.out / f) for k, f in
                             (("summary", SUMMARY_FILE), ("rates_plot", RATES_PLOT), ("speeds_plot", SPEEDS_PLOT))}
-        _write(args.out, results, tot, human, summary, tot_bias)
+        smoothed_points = {tuple(key.split("/")): t for key, t in summary.get("totals_smoothed", {}).items()}
+        _write(args.out, results, tot, human, summary, tot_bias, smoothed_points or None)
     summary["seconds"] = round(time.perf_counter() - t_start, 2)
     if args.json:
         print(json.dumps(summary, allow_nan=False, default=_json_default))
@@ -338,12 +339,12 @@ def _text(s: dict) -> str:
     return "\n".join(lines)
 
 
-def _write(out: Path, results, tot, human, summary: dict, tot_bias=None) -> None:
+def _write(out: Path, results, tot, human, summary: dict, tot_bias=None, tot_smoothed=None) -> None:
     """Build every file in a temporary folder next to out, then move them in: nothing half-written is left."""
     from scenario_risk.rate.figures import plot_impact_speeds, plot_rates
 
     with output_folder(out, (RATES_PLOT, SPEEDS_PLOT, SUMMARY_FILE)) as tmp:  # summary last
-        plot_rates(tot, human, tot_bias).savefig(tmp / RATES_PLOT, dpi=110)
+        plot_rates(tot, human, tot_bias, tot_smoothed).savefig(tmp / RATES_PLOT, dpi=110)
         plot_impact_speeds(results).savefig(tmp / SPEEDS_PLOT, dpi=110)
         (tmp / SUMMARY_FILE).write_text(json.dumps(summary, indent=2, allow_nan=False, default=_json_default) + "\n",
                                         encoding="utf-8")
