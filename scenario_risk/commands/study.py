@@ -17,6 +17,7 @@ from scenario_risk.study.scenario import event_name
 def register(subparsers) -> None:
     from envs.drivers import DRIVERS
     from envs.scenarios import SCENARIOS
+    from scenario_risk.study.dims import DIMS_PRESETS
     from scenario_risk.study.presets import PRESETS
 
     p = subparsers.add_parser(
@@ -28,11 +29,18 @@ def register(subparsers) -> None:
         "Markdown report. Every finished unit is written at once: rerun with the same --out to resume. Any R157 "
         "scenario (--scenario) with any built-in driver (--driver) or your own policy (--policy).",
     )
-    p.add_argument("--preset", choices=list(PRESETS), required=True,
+    p.add_argument("--preset", choices=list(PRESETS) + list(DIMS_PRESETS), required=True,
                    help="quick: minutes; paper: the study's 30 x 50 design; real-quick: quick on the 297 shipped "
-                   "real TNO cut-ins at a fixed lateral speed; smoke: seconds (tests; the first 300 rows)")
-    p.add_argument("--scenario", choices=tuple(SCENARIOS), default="cut-in",
-                   help="the scenario: its parameters, simulation, bundled data and world (default cut-in)")
+                   "real TNO cut-ins at a fixed lateral speed; smoke: seconds (tests; the first 300 rows); dims: "
+                   "the study across dimensions (lead braking, d = 4, 8, 12, 20 x n = 300 ... 10 000, fresh data "
+                   "from each d's world); dims-smoke: seconds (tests)")
+    p.add_argument("--scenario", choices=tuple(SCENARIOS), default=None,
+                   help="the scenario: its parameters, simulation, bundled data and world (default cut-in; "
+                   "the dims presets: lead-braking, the d = 4 member of the family)")
+    p.add_argument("--dims", type=_int_list, default=None, metavar="D,D,...",
+                   help="dims presets: the parameter counts to run (of 4, 8, 12, 20; default the preset's)")
+    p.add_argument("--sizes", type=_int_list, default=None, metavar="N,N,...",
+                   help="dims presets: the data-set sizes to run (default the preset's)")
     p.add_argument("--data", type=Path, default=None,
                    help="parameter table of that scenario, .csv or .parquet (default: the scenario's bundled "
                    "synthetic set; real-quick: the shipped TNO cut-ins)")
@@ -67,6 +75,14 @@ def register(subparsers) -> None:
     p.set_defaults(func=run)
 
 
+def _int_list(text: str) -> tuple[int, ...]:
+    """An argparse type for '4,8,12': whole numbers, comma-separated."""
+    try:
+        return tuple(int(x) for x in text.split(","))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected whole numbers separated by commas, got {text!r}") from None
+
+
 def _system(policy: str | None, driver: str | None) -> str:
     """The system under test in words: 'driver fsm' or 'policy mypolicy:IDM'."""
     return f"policy {policy}" if policy is not None else f"driver {driver}"
@@ -99,7 +115,7 @@ def _configure(args: argparse.Namespace):
         preset = preset.with_(flow_group=args.flow_group)
     from scenario_risk.data.spec import scenario_data
 
-    scenario = args.scenario
+    scenario = args.scenario or "cut-in"
     data = scenario_data(scenario)
     if preset.data == "tno" and "tno" not in data.real_data:
         raise InputError(f"--preset {preset.name} studies the shipped TNO cut-ins, not the {scenario} scenario "
@@ -183,6 +199,13 @@ def run(args: argparse.Namespace) -> int:
     from scenario_risk.study import run_study
     from scenario_risk.study.results import StudyFolder, upgrade_identity
 
+    from scenario_risk.study.dims import DIMS_PRESETS
+
+    if args.preset in DIMS_PRESETS:
+        return _run_dims(args)
+    if args.dims is not None or args.sizes is not None:
+        raise InputError(f"--dims and --sizes are for the study across dimensions (--preset "
+                         f"{' or '.join(DIMS_PRESETS)}), not --preset {args.preset}")
     preset = _configure(args)
     out = args.out if args.out is not None else Path(f"study-{preset.name}")
     check_out(out)
@@ -246,4 +269,80 @@ def run(args: argparse.Namespace) -> int:
     if not result.complete:
         print(f"study {preset.name}: {result.total - done} units left; rerun with --out {out} to resume",
               file=sys.stderr)
+    return 0
+
+
+def _dims_preset(args: argparse.Namespace):
+    """The dims preset of this call: --dims, --sizes, --seed, --scenario, --driver applied; every option that the
+    study across dimensions does not take refused in one line."""
+    from scenario_risk.study.dims import get_dims_preset
+
+    for flag, value in (("--data", args.data), ("--policy", args.policy), ("--lateral-speed", args.lateral_speed),
+                        ("--scheduler", args.scheduler), ("--flow-group", args.flow_group)):
+        if value is not None:
+            raise InputError(f"{flag}: the study across dimensions draws fresh data from each d's world and runs "
+                             f"locally; it takes no {flag}")
+    if args.truth == "none":
+        raise InputError("--truth none: the study across dimensions is scored against its worlds")
+    preset = get_dims_preset(args.preset)
+    changes = {"dims": args.dims, "sizes": args.sizes, "seed": args.seed, "scenario": args.scenario,
+               "driver": args.driver}
+    changes = {k: v for k, v in changes.items() if v is not None}
+    if changes.keys() & {"dims", "sizes"}:  # cells of the preset outside the new grid drop out
+        dims, sizes = changes.get("dims", preset.dims), changes.get("sizes", preset.sizes)
+        keep = {(int(d), int(n)) for d in dims for n in sizes}
+        changes["skip"] = tuple(c for c in preset.skip if tuple(c) in keep)
+        changes["fewer"] = tuple((c, r) for c, r in preset.fewer if tuple(c) in keep)
+    return preset.with_(**changes) if changes else preset
+
+
+def _run_dims(args: argparse.Namespace) -> int:
+    """`study --preset dims`: run (or resume) the study across dimensions, then its tables, figures and report."""
+    import json
+
+    from scenario_risk.study.dims import DimsFolder, run_dims
+    from scenario_risk.study.dims_figures import write_dims_figures
+    from scenario_risk.study.dims_report import summarize_dims, write_report
+
+    preset = _dims_preset(args)
+    out = args.out if args.out is not None else Path(f"study-{preset.name}")
+    check_out(out)
+    folder = DimsFolder(out)
+    if args.report_only:
+        if not folder.manifest.is_file():
+            raise InputError(f"--report-only: {out} holds no study (no study.json); run the study into it first")
+        identity = json.loads(folder.manifest.read_text())
+        table, ran, skipped, wall_s = folder.assemble(), 0, len(folder.done()), None
+        call = f"report only: {skipped} units on disk"
+        total = None
+    else:
+        if args.max_units is not None and args.max_units < 1:
+            raise InputError("--max-units must be >= 1")
+        try:
+            run = run_dims(preset, out, workers=args.workers, progress=not args.quiet, max_units=args.max_units)
+        except KeyboardInterrupt:
+            saved = len(folder.done()) if folder.units_dir.is_dir() else 0
+            print(f"study {preset.name}: interrupted; {saved} of {preset.n_units} units are saved in {out}; rerun "
+                  f"the same command (same --out {out}) to resume from there", file=sys.stderr)
+            return 130
+        identity, table, ran, skipped = preset.identity(), run.table, run.ran, run.skipped
+        if table is None:
+            print(f"study {preset.name}: no unit finished; rerun with --out {out} to resume", file=sys.stderr)
+            return 0
+        wall_s, total = elapsed_s(), preset.n_units
+        call = (f"{ran} units run, {skipped} resumed from earlier calls; wall time from the command's start to its "
+                "tables.")
+    summary = summarize_dims(table)
+    tmp = folder.summary.with_name(f".{folder.summary.name}.tmp")
+    summary.to_parquet(tmp, index=False)
+    tmp.replace(folder.summary)
+    p = identity["preset"]
+    write_dims_figures(table, summary, out, title=f"{p['scenario']} family, driver {p['driver']}; preset {p['name']}")
+    report = write_report(summary, table, identity, out, call=call, wall_s=wall_s, total=total)
+    done = skipped + ran
+    print(f"study {p['name']} ({p['scenario']} family, driver {p['driver']}): {done} units ({ran} run now, "
+          f"{skipped} resumed)" + (f" in {wall_s:.0f} s" if wall_s is not None else "")
+          + f"; table {folder.table}, report {report}")
+    if total is not None and done < total:
+        print(f"study {p['name']}: {total - done} units left; rerun with --out {out} to resume", file=sys.stderr)
     return 0

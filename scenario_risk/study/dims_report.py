@@ -1,0 +1,296 @@
+"""The study across dimensions in numbers: the per-cell summary, the crossover answer, the Markdown report.
+
+Pure functions of the tidy table (dims.run_dims) apart from `write_report`; every number in the report comes from
+the table passed in.
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+from scenario_risk.study.figures import ALPHA
+from scenario_risk.study.metrics import mann_whitney
+from scenario_risk.study.report import holm, min_u_test_p
+
+__all__ = ["LIKELIHOODS", "RISK", "summarize_dims", "winners", "crossover", "render", "write_report"]
+
+LIKELIHOODS = {"loglik_test": "held-out log-likelihood", "loglik_front": "Pareto-front log-likelihood"}
+"""Likelihood metrics (higher is better) -> words; the truth of `m` is `true_m`."""
+RISK = "abs_log_ratio"
+"""The risk metric (lower is better): |log(P / true P)| of the P under the fitted density."""
+ANSWERS = ("kde", "nf", "smoothed", "empirical")
+NAMES = {"kde": "KDE", "nf": "NF", "smoothed": "smoothed", "empirical": "empirical"}
+
+
+def _q(v: np.ndarray) -> tuple[float, float, float]:
+    v = np.asarray(v, dtype=float)
+    v = v[~np.isnan(v)]
+    return tuple(float(x) for x in np.quantile(v, [0.25, 0.5, 0.75])) if v.size else (math.nan,) * 3
+
+
+def _finite_ranks(v: pd.Series) -> np.ndarray:
+    """Values for the U test: +inf (P = 0 against a positive truth) kept as the largest, by a finite stand-in."""
+    return np.nan_to_num(v.to_numpy(dtype=float), nan=np.nan, posinf=1e300)
+
+
+def summarize_dims(table: pd.DataFrame) -> pd.DataFrame:
+    """One row per (d, n, metric) for the likelihoods and the risk: KDE and NF medians and IQRs, the paired
+    difference NF - KDE per repetition (median, IQR), the truth, the two-sided Mann-Whitney U p-value KDE vs NF,
+    the repetitions, and Holm's rejection over the cells of that metric; for the risk also every answer's median
+    P / true P, its IQR and its coverage of the true P."""
+    rows = []
+    for (d, n), g in table.groupby(["d", "n"], sort=True):
+        kde, nf = (g[g["estimator"] == e].set_index("repetition") for e in ("kde", "nf"))
+        for metric in (*LIKELIHOODS, RISK):
+            row = {"d": int(d), "n": int(n), "metric": metric, "repetitions": int(min(len(kde), len(nf)))}
+            for est, rows_ in (("kde", kde), ("nf", nf)):
+                q = _q(rows_[metric])
+                row.update({f"{est}_q25": q[0], f"{est}_median": q[1], f"{est}_q75": q[2]})
+            paired = (nf[metric] - kde[metric]).dropna()
+            q = _q(paired.replace([np.inf, -np.inf], np.nan))
+            row.update({"diff_q25": q[0], "diff_median": q[1], "diff_q75": q[2]})
+            if metric in LIKELIHOODS:
+                row["truth_median"] = float(np.median(g[f"true_{metric}"].drop_duplicates()))
+                row["nf_better"] = bool(row["nf_median"] > row["kde_median"])
+            else:
+                row["truth_median"] = float(g["true_probability"].iloc[0])
+                row["nf_better"] = bool(row["nf_median"] < row["kde_median"])
+                for est in ANSWERS:
+                    e = g[g["estimator"] == est]
+                    q = _q(e["ratio"])
+                    row.update({f"{est}_ratio_q25": q[0], f"{est}_ratio_median": q[1], f"{est}_ratio_q75": q[2],
+                                f"{est}_covers": float(e["holds_truth"].mean()) if len(e) else math.nan,
+                                f"{est}_units": int(len(e))})
+            row["p_value"] = mann_whitney(_finite_ranks(kde[metric]), _finite_ranks(nf[metric]))
+            row["min_p"] = min_u_test_p(len(kde), len(nf)) if len(kde) and len(nf) else math.nan
+            rows.append(row)
+    out = pd.DataFrame(rows)
+    out["holm"] = False
+    for metric, g in out.groupby("metric"):
+        out.loc[g.index, "holm"] = holm(g["p_value"].to_numpy(dtype=float))
+    return out
+
+
+def winners(summary: pd.DataFrame, metric: str) -> pd.DataFrame:
+    """A (d x n) table of who wins a metric: 'NF' or 'KDE' where the U test separates them (p < 0.05), with '**'
+    where it survives Holm's correction over the cells, '-' where it does not separate them; '' where not run."""
+    s = summary[summary["metric"] == metric]
+    cell = {}
+    for _, r in s.iterrows():
+        if not (r["p_value"] < ALPHA):
+            word = "-"
+        else:
+            word = ("NF" if r["nf_better"] else "KDE") + ("**" if r["holm"] else "")
+        cell[(r["d"], r["n"])] = word
+    ds, ns = sorted(s["d"].unique()), sorted(s["n"].unique())
+    return pd.DataFrame([[cell.get((d, n), "") for n in ns] for d in ds], index=pd.Index(ds, name="d"),
+                        columns=pd.Index(ns, name="n"))
+
+
+def crossover(summary: pd.DataFrame, metric: str) -> dict[int, int | None]:
+    """Per n: the smallest d of the run from which on the NF beats the KDE (p < 0.05, uncorrected) at every larger
+    d run at that n; None where the NF does not win at the largest d run."""
+    w = winners(summary, metric)
+    out = {}
+    for n in w.columns:
+        col = [(d, w.loc[d, n]) for d in w.index if w.loc[d, n] != ""]
+        first = None
+        for d, word in reversed(col):
+            if word.startswith("NF"):
+                first = d
+            else:
+                break
+        out[int(n)] = None if first is None else int(first)
+    return out
+
+
+def _fmt(x: float, spec: str = ".2f") -> str:
+    return "n/a" if not np.isfinite(x) else format(x, spec)
+
+
+def _crossover_words(summary: pd.DataFrame, metric: str, words: str) -> str:
+    c = crossover(summary, metric)
+    s = summary[summary["metric"] == metric]
+    runs = {n: sorted(s.loc[s["n"] == n, "d"]) for n in c}
+    parts = []
+    for n, d0 in c.items():
+        ds = runs[n]
+        if d0 is None:
+            kde = s[(s["n"] == n) & (s["p_value"] < ALPHA) & ~s["nf_better"]]["d"].tolist()
+            tail = f"; the KDE is ahead at d = {', '.join(map(str, kde))}" if kde else ""
+            parts.append(f"n = {n}: not at the largest d run ({ds[-1]}){tail}")
+        elif d0 == ds[0]:
+            parts.append(f"n = {n}: at every d run ({', '.join(map(str, ds))})")
+        else:
+            parts.append(f"n = {n}: from d = {d0} on (of {', '.join(map(str, ds))})")
+    return f"On {words}, the NF beats the KDE (U test p < {ALPHA}) at " + "; ".join(parts) + "."
+
+
+def _cell_table(summary: pd.DataFrame, metric: str) -> str:
+    s = summary[summary["metric"] == metric].sort_values(["n", "d"])
+    like = metric in LIKELIHOODS
+    head = ("| n | d | reps | KDE median [IQR] | NF median [IQR] | NF - KDE, paired median [IQR] | truth | p | Holm |"
+            if like else
+            "| n | d | reps | KDE abs log(P / true P) median | NF median | NF - KDE paired median | p | Holm |")
+    lines = [head, "|" + "---:|" * (head.count("|") - 1)]
+    for _, r in s.iterrows():
+        p = f"{r['p_value']:.2g}" + (" (min)" if np.isclose(r["p_value"], r["min_p"]) else "")
+        holm_word = "yes" if r["holm"] else "no"
+        if like:
+            lines.append(f"| {r['n']} | {r['d']} | {r['repetitions']} | {_fmt(r['kde_median'])} "
+                         f"[{_fmt(r['kde_q25'])}, {_fmt(r['kde_q75'])}] | {_fmt(r['nf_median'])} "
+                         f"[{_fmt(r['nf_q25'])}, {_fmt(r['nf_q75'])}] | {_fmt(r['diff_median'], '+.2f')} "
+                         f"[{_fmt(r['diff_q25'], '+.2f')}, {_fmt(r['diff_q75'], '+.2f')}] | "
+                         f"{_fmt(r['truth_median'])} | {p} | {holm_word} |")
+        else:
+            lines.append(f"| {r['n']} | {r['d']} | {r['repetitions']} | {_fmt(r['kde_median'], '.3f')} | "
+                         f"{_fmt(r['nf_median'], '.3f')} | {_fmt(r['diff_median'], '+.3f')} | {p} | {holm_word} |")
+    return "\n".join(lines)
+
+
+def _risk_table(summary: pd.DataFrame) -> str:
+    s = summary[summary["metric"] == RISK].sort_values(["n", "d"])
+    head = "| n | d | true P | " + " | ".join(f"{NAMES[e]} P / true P [IQR], covers" for e in ANSWERS) + " |"
+    lines = [head, "|" + "---:|" * (head.count("|") - 1)]
+    for _, r in s.iterrows():
+        cells = [f"{_fmt(r[f'{e}_ratio_median'])} [{_fmt(r[f'{e}_ratio_q25'])}, {_fmt(r[f'{e}_ratio_q75'])}], "
+                 f"{_fmt(100 * r[f'{e}_covers'], '.0f')} %" for e in ANSWERS]
+        lines.append(f"| {r['n']} | {r['d']} | {r['truth_median']:.4g} | " + " | ".join(cells) + " |")
+    return "\n".join(lines)
+
+
+def _markdown(frame: pd.DataFrame) -> str:
+    head = "| d \\ n | " + " | ".join(str(c) for c in frame.columns) + " |"
+    lines = [head, "|" + "---:|" * (len(frame.columns) + 1)]
+    lines += [f"| {d} | " + " | ".join(frame.loc[d, c] or "not run" for c in frame.columns) + " |"
+              for d in frame.index]
+    return "\n".join(lines)
+
+
+def _costs(table: pd.DataFrame) -> str:
+    t = table[table["estimator"].isin(("kde", "nf", "smoothed"))]
+    g = t.groupby(["d", "n", "estimator"])[["fit_s", "risk_s"]].median().unstack("estimator")
+    lines = ["| d | n | KDE fit [s] | NF fit [s] | KDE risk [s] | NF risk [s] | smoothed [s] |",
+             "|---:|---:|---:|---:|---:|---:|---:|"]
+    for (d, n), r in g.iterrows():
+        lines.append(f"| {d} | {n} | {r[('fit_s', 'kde')]:.1f} | {r[('fit_s', 'nf')]:.1f} | "
+                     f"{r[('risk_s', 'kde')]:.1f} | {r[('risk_s', 'nf')]:.1f} | {r[('risk_s', 'smoothed')]:.1f} |")
+    return "\n".join(lines)
+
+
+def render(summary: pd.DataFrame, table: pd.DataFrame, identity: dict, call: str = "",
+           wall_s: float | None = None, total: int | None = None) -> str:
+    """The report in Markdown. total: the design's units (None: not said)."""
+    p = identity["preset"]
+    done = table.groupby(["d", "n", "repetition"]).ngroups
+    partial = "" if total is None or done == total else f" (partial: {done} of {total} units)"
+    skip = ", ".join(f"d = {d}, n = {n}" for d, n in p["skip"]) or "none"
+    fewer = ", ".join(f"d = {d}, n = {n}: {r}" for (d, n), r in p["fewer"]) or "none"
+    lines = [
+        f"# KDE against the normalizing flow across dimensions: {p['scenario']} family, driver {p['driver']}"
+        f"{partial}",
+        "",
+        "## The answer",
+        "",
+        "- " + _crossover_words(summary, "loglik_test", "the held-out log-likelihood"),
+        "- " + _crossover_words(summary, "loglik_front", "the Pareto-front log-likelihood"),
+        "- " + _crossover_words(summary, RISK, "the risk (|log(P / true P)| of the P under the fitted density)"),
+        "",
+        f"Who wins each cell (U test p < {ALPHA}, two-sided; `**`: also after Holm's correction over the cells of "
+        "that metric; `-`: not separated):",
+        "",
+        "Held-out log-likelihood:",
+        "",
+        _markdown(winners(summary, "loglik_test")),
+        "",
+        "Pareto-front log-likelihood:",
+        "",
+        _markdown(winners(summary, "loglik_front")),
+        "",
+        "Risk, |log(P / true P)|:",
+        "",
+        _markdown(winners(summary, RISK)),
+        "",
+        f"With R repetitions per estimator the exact U test cannot go below 2 / C(2R, R): "
+        f"{min_u_test_p(5, 5):.4f} for 5, {min_u_test_p(6, 6):.4f} for 6; `(min)` in the tables marks a cell at "
+        "that floor (every repetition of one estimator above every one of the other).",
+        "",
+        "## Design",
+        "",
+        f"- Dimensions d = {', '.join(map(str, p['dims']))} (scenarios "
+        + ", ".join(f"{d}: {s}" for d, s in sorted(_scenarios(table).items())) + f"); sizes n = "
+        f"{', '.join(map(str, p['sizes']))}; {p['repetitions']} repetitions per cell; fewer: {fewer}; not run: "
+        f"{skip}.",
+        "- Per unit: a fresh data set of n events drawn from the world of that d, the KDE (Gaussian, leave-one-out "
+        "bandwidth) and the flow (the study's protocol"
+        + (f", overrides {p['flow']}" if p["flow"] else "") + ") fitted on it; "
+        f"{p['n_test']} fresh world draws as test set (mean log-likelihood; the Pareto front: test points no other "
+        "test point exceeds, or undercuts, in every parameter); the truth: the world's own log-density on the same "
+        "draws. Data and test draws depend on (seed, n, repetition) only, so a repetition's d = 4 data are the first "
+        "four columns of its d = 20 data (common random numbers across d).",
+        f"- Risk: P under each fitted density, `Assessor(scenario, driver).estimate(density, method='auto', "
+        f"rel_error={p['rel_error']})` (cap {p['max_simulations']} runs), against the world's stored true P of "
+        f"that d; the smoothed (`assess`'s default) and empirical answers from the same data set. "
+        "`covers`: the share of units whose 95 % interval holds the true P (for the densities the interval is the "
+        "simulation's only, not the density's error).",
+        f"- Study seed {p['seed']}; {done} units. {call}"
+        + (f" Wall time {wall_s:.0f} s." if wall_s is not None else ""),
+        "",
+        "## Held-out log-likelihood [nats]",
+        "",
+        _cell_table(summary, "loglik_test"),
+        "",
+        "## Pareto-front log-likelihood [nats]",
+        "",
+        _pareto_note(table),
+        "",
+        _cell_table(summary, "loglik_front"),
+        "",
+        "## Risk against the world's true P",
+        "",
+        "![P / true P against d](fig_dims_risk.png)",
+        "",
+        _risk_table(summary),
+        "",
+        "U test of |log(P / true P)|, KDE against NF:",
+        "",
+        _cell_table(summary, RISK),
+        "",
+        "## Figures",
+        "",
+        "![Log-likelihood shortfall from the truth against d](fig_dims_loglik.png)",
+        "",
+        "![NF - KDE against d](fig_dims_gap.png)",
+        "",
+        "## Unit costs (medians, wall time per unit on the machine of the run)",
+        "",
+        _costs(table),
+        "",
+    ]
+    return "\n".join(lines)
+
+
+def _scenarios(table: pd.DataFrame) -> dict[int, str]:
+    return dict(table[["d", "scenario"]].drop_duplicates().itertuples(index=False, name=None))
+
+
+def _pareto_note(table: pd.DataFrame) -> str:
+    share = (table.drop_duplicates(["d", "n", "repetition"]).assign(s=lambda t: t["n_front"] / t["n_test"])
+             .groupby("d")["s"].median())
+    return ("Share of the test points on the two Pareto fronts (median): "
+            + ", ".join(f"{100 * v:.0f} % at d = {d}" for d, v in share.items())
+            + ". In many dimensions almost no point dominates another, so the front is most of the test set and "
+            "this metric approaches the held-out one.")
+
+
+def write_report(summary: pd.DataFrame, table: pd.DataFrame, identity: dict, out: str | Path, call: str = "",
+                 wall_s: float | None = None, total: int | None = None) -> Path:
+    path = Path(out) / "report.md"
+    tmp = path.with_name(".report.md.tmp")
+    tmp.write_text(render(summary, table, identity, call=call, wall_s=wall_s, total=total))
+    tmp.replace(path)
+    return path
