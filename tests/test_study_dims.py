@@ -214,5 +214,5 @@ def test_api_errors_are_value_errors():
     with pytest.raises(ValueError, match="unknown preset"):
         get_dims_preset("dimz")
     p = DIMS_PRESETS["dims"]
-    assert (12, 10_000) not in p.cells and p.repetitions_of(8, 10_000) == 5 and p.repetitions_of(4, 300) == 6
+    assert (12, 10_000) not in p.cells and p.repetitions_of(20, 3000) == 5 and p.repetitions_of(4, 300) == 6
     assert len(set(p.units)) == p.n_units == sum(p.repetitions_of(*c) for c in p.cells)

@@ -174,11 +174,13 @@ class DimsPreset:
 
 DIMS_PRESETS: dict[str, DimsPreset] = {
     # The design of issue #25 as run in docs/study-dims/: d = 4, 8, 12, 20 x n = 300 ... 10 000, the study's flow
-    # protocol, the FSM (true P 0.011 at d = 4, 0.014 above: n P = 3 to 140 events with a collision). The cells
-    # the measured unit costs rule out on two shared cores are skipped, and the dearest run fewer repetitions (the
-    # report lists both; docs/study-dims.md gives the costs).
-    "dims": DimsPreset(name="dims", repetitions=6, skip=((12, 10_000), (20, 10_000)),
-                       fewer=(((4, 10_000), 5), ((8, 10_000), 5), ((12, 3000), 5), ((20, 3000), 5))),
+    # protocol, the FSM (true P 0.011 at d = 4, 0.014 above: n P = 3 to 140 events with a collision). n = 10 000
+    # runs at d = 4 only and the dearest cells get 5 repetitions instead of 6: measured units (d = 8, n = 3000:
+    # 77 s of flow fit; d = 4, n = 10 000: 50 s; d = 20, n = 1000: 29 s of fit and 23 s of risk; at load 4-5) put
+    # the d = 8 .. 20 cells at n = 10 000 past the hour the run had on two cores shared with other work
+    # (docs/study-dims.md).
+    "dims": DimsPreset(name="dims", repetitions=6, skip=((8, 10_000), (12, 10_000), (20, 10_000)),
+                       fewer=(((4, 10_000), 5), ((12, 3000), 5), ((20, 3000), 5))),
     # Seconds, for tests: two dimensions, two small sizes, a flow of a few iterations.
     "dims-smoke": DimsPreset(name="dims-smoke", dims=(4, 8), sizes=(60, 120), repetitions=2, n_test=300,
                              rel_error=0.5, max_simulations=50_000,
