@@ -143,7 +143,7 @@ def _planted(nf_ahead_from: int) -> pd.DataFrame:
 
 
 def test_crossover_on_a_planted_table():
-    from scenario_risk.study.dims_report import crossover, render, summarize_dims, winners
+    from scenario_risk.study.dims_report import crossover, crossover_n, render, summarize_dims, winners
 
     summary = summarize_dims(_planted(12))
     assert crossover(summary, "loglik_test") == {300: 12, 1000: 12}
@@ -152,12 +152,14 @@ def test_crossover_on_a_planted_table():
     assert crossover(summarize_dims(_planted(4)), "loglik_test") == {300: 4, 1000: 4}
     assert crossover(summarize_dims(_planted(99)), "loglik_test") == {300: None, 1000: None}
     assert crossover(summary, "abs_log_ratio") == {300: 12, 1000: 12}  # the KDE's P doubles from d = 12 on
+    assert crossover_n(summary, "loglik_test") == {4: None, 8: None, 12: 300, 20: 300}
     r = summary[(summary["metric"] == "loglik_test") & (summary["d"] == 4) & (summary["n"] == 300)].iloc[0]
     assert r["p_value"] == pytest.approx(2 / math.comb(12, 6)) and r["diff_median"] < -1.5
     identity = {"preset": {**get_dims_preset("dims-smoke").identity()["preset"], "dims": [4, 8, 12, 20],
                            "sizes": [300, 1000]}}
     text = render(summary, _planted(12), identity)
-    assert "n = 300: from d = 12 on" in text
+    assert "n = 300: NF at d = 12, 20, KDE at d = 4, 8" in text
+    assert "d = 4: not at the largest n run; d = 8: not at the largest n run; d = 12: from n = 300 on" in text
 
 
 def test_command_end_to_end(tmp_path, capsys):
@@ -171,7 +173,7 @@ def test_command_end_to_end(tmp_path, capsys):
                  "fig_dims_loglik.pdf", "fig_dims_gap.png", "fig_dims_risk.pdf"):
         assert (out / name).is_file(), name
     report = (out / "report.md").read_text()
-    assert "## The answer" in report and "held-out log-likelihood, the NF beats the KDE" in report
+    assert "## The answer" in report and "On the held-out log-likelihood, ahead with U test" in report
     table = pd.read_parquet(out / "results.parquet")
     assert sorted(table["n"].unique()) == [60] and len(table) == 2 * 2 * 4
     capsys.readouterr()

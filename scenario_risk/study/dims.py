@@ -141,11 +141,18 @@ class DimsPreset:
 
     @property
     def units(self) -> list[tuple[int, int, int]]:
-        """Every (d, n, repetition) of the design, repetition-major so that any prefix covers every cell, the cheap
-        cells of a repetition first."""
-        reps = max(self.repetitions_of(*c) for c in self.cells)
-        order = sorted(self.cells, key=lambda c: (c[1] * (1 + c[0] // 8), c))  # a rough cost order
-        return [(d, n, r) for r in range(reps) for d, n in order if r < self.repetitions_of(d, n)]
+        """Every (d, n, repetition) of the design in the order they run: first the cells with the full repetitions,
+        then the dearest (those in `fewer`); within each, repetition-major (a prefix covers every cell of it), the
+        cheaper cells of a repetition first. So a run cut short by time has the full cells complete."""
+        out = []
+        for dear in (False, True):
+            cells = [c for c in self.cells if ((self.repetitions_of(*c) < self.repetitions) == dear)]
+            if not cells:
+                continue
+            cells.sort(key=lambda c: (c[1] * (1 + c[0] // 8), c))  # a rough cost order
+            reps = max(self.repetitions_of(*c) for c in cells)
+            out += [(d, n, r) for r in range(reps) for d, n in cells if r < self.repetitions_of(d, n)]
+        return out
 
     @property
     def n_units(self) -> int:

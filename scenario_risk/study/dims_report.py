@@ -77,35 +77,40 @@ def summarize_dims(table: pd.DataFrame) -> pd.DataFrame:
 
 def winners(summary: pd.DataFrame, metric: str) -> pd.DataFrame:
     """A (d x n) table of who wins a metric: 'NF' or 'KDE' where the U test separates them (p < 0.05), with '**'
-    where it survives Holm's correction over the cells, '-' where it does not separate them; '' where not run."""
+    where it survives Holm's correction over the cells, '(NF)' or '(KDE)' where only the median is ahead (not
+    separated); '' where the cell has no result."""
     s = summary[summary["metric"] == metric]
     cell = {}
     for _, r in s.iterrows():
-        if not (r["p_value"] < ALPHA):
-            word = "-"
-        else:
-            word = ("NF" if r["nf_better"] else "KDE") + ("**" if r["holm"] else "")
-        cell[(r["d"], r["n"])] = word
+        who = "NF" if r["nf_better"] else "KDE"
+        cell[(r["d"], r["n"])] = (who + ("**" if r["holm"] else "")) if r["p_value"] < ALPHA else f"({who})"
     ds, ns = sorted(s["d"].unique()), sorted(s["n"].unique())
     return pd.DataFrame([[cell.get((d, n), "") for n in ns] for d in ds], index=pd.Index(ds, name="d"),
                         columns=pd.Index(ns, name="n"))
+
+
+def _from_on(words: list[tuple[int, str]]) -> int | None:
+    """The first key from which on every word is an NF win (p < 0.05); None where the last one is not."""
+    first = None
+    for key, word in reversed(words):
+        if not word.startswith("NF"):
+            break
+        first = key
+    return first
 
 
 def crossover(summary: pd.DataFrame, metric: str) -> dict[int, int | None]:
     """Per n: the smallest d of the run from which on the NF beats the KDE (p < 0.05, uncorrected) at every larger
     d run at that n; None where the NF does not win at the largest d run."""
     w = winners(summary, metric)
-    out = {}
-    for n in w.columns:
-        col = [(d, w.loc[d, n]) for d in w.index if w.loc[d, n] != ""]
-        first = None
-        for d, word in reversed(col):
-            if word.startswith("NF"):
-                first = d
-            else:
-                break
-        out[int(n)] = None if first is None else int(first)
-    return out
+    return {int(n): _from_on([(int(d), w.loc[d, n]) for d in w.index if w.loc[d, n] != ""]) for n in w.columns}
+
+
+def crossover_n(summary: pd.DataFrame, metric: str) -> dict[int, int | None]:
+    """Per d: the smallest n of the run from which on the NF beats the KDE (p < 0.05, uncorrected) at every larger
+    n run at that d; None where the NF does not win at the largest n run."""
+    w = winners(summary, metric)
+    return {int(d): _from_on([(int(n), w.loc[d, n]) for n in w.columns if w.loc[d, n] != ""]) for d in w.index}
 
 
 def _fmt(x: float, spec: str = ".2f") -> str:
@@ -113,21 +118,25 @@ def _fmt(x: float, spec: str = ".2f") -> str:
 
 
 def _crossover_words(summary: pd.DataFrame, metric: str, words: str) -> str:
-    c = crossover(summary, metric)
+    """Per n, where the NF and where the KDE is ahead (p < 0.05), then the crossover in n per d, in words."""
+    w = winners(summary, metric)
     s = summary[summary["metric"] == metric]
-    runs = {n: sorted(s.loc[s["n"] == n, "d"]) for n in c}
     parts = []
-    for n, d0 in c.items():
-        ds = runs[n]
-        if d0 is None:
-            kde = s[(s["n"] == n) & (s["p_value"] < ALPHA) & ~s["nf_better"]]["d"].tolist()
-            tail = f"; the KDE is ahead at d = {', '.join(map(str, kde))}" if kde else ""
-            parts.append(f"n = {n}: not at the largest d run ({ds[-1]}){tail}")
-        elif d0 == ds[0]:
-            parts.append(f"n = {n}: at every d run ({', '.join(map(str, ds))})")
-        else:
-            parts.append(f"n = {n}: from d = {d0} on (of {', '.join(map(str, ds))})")
-    return f"On {words}, the NF beats the KDE (U test p < {ALPHA}) at " + "; ".join(parts) + "."
+    for n in w.columns:
+        col = {int(d): w.loc[d, n] for d in w.index if w.loc[d, n] != ""}
+        nf = [d for d, x in col.items() if x.startswith("NF")]
+        kde = [d for d, x in col.items() if x.startswith("KDE")]
+        tie = [d for d, x in col.items() if x.startswith("(")]
+        said = [f"NF at d = {', '.join(map(str, nf))}" if nf else "",
+                f"KDE at d = {', '.join(map(str, kde))}" if kde else "",
+                f"not separated at d = {', '.join(map(str, tie))}" if tie else ""]
+        parts.append(f"n = {n}: " + ", ".join(x for x in said if x))
+    cn = crossover_n(summary, metric)
+    cross = "; ".join(f"d = {d}: " + (f"from n = {n} on" if n is not None else "not at the largest n run")
+                      for d, n in cn.items())
+    reps = s["repetitions"]
+    return (f"On {words}, ahead with U test p < {ALPHA} ({reps.min()} to {reps.max()} repetitions a cell): "
+            + "; ".join(parts) + f". The NF beats the KDE at every larger n run: {cross}.")
 
 
 def _cell_table(summary: pd.DataFrame, metric: str) -> str:
@@ -163,11 +172,12 @@ def _risk_table(summary: pd.DataFrame) -> str:
     return "\n".join(lines)
 
 
-def _markdown(frame: pd.DataFrame) -> str:
+def _markdown(frame: pd.DataFrame, skip: set) -> str:
+    """A winners table; cells out of the design 'not run', cells of it without a result yet 'pending'."""
     head = "| d \\ n | " + " | ".join(str(c) for c in frame.columns) + " |"
     lines = [head, "|" + "---:|" * (len(frame.columns) + 1)]
-    lines += [f"| {d} | " + " | ".join(frame.loc[d, c] or "not run" for c in frame.columns) + " |"
-              for d in frame.index]
+    lines += [f"| {d} | " + " | ".join(frame.loc[d, c] or ("not run" if (d, c) in skip else "pending")
+                                       for c in frame.columns) + " |" for d in frame.index]
     return "\n".join(lines)
 
 
@@ -188,7 +198,8 @@ def render(summary: pd.DataFrame, table: pd.DataFrame, identity: dict, call: str
     p = identity["preset"]
     done = table.groupby(["d", "n", "repetition"]).ngroups
     partial = "" if total is None or done == total else f" (partial: {done} of {total} units)"
-    skip = ", ".join(f"d = {d}, n = {n}" for d, n in p["skip"]) or "none"
+    skip = {(int(d), int(n)) for d, n in p["skip"]}
+    skipped = ", ".join(f"d = {d}, n = {n}" for d, n in sorted(skip)) or "none"
     fewer = ", ".join(f"d = {d}, n = {n}: {r}" for (d, n), r in p["fewer"]) or "none"
     lines = [
         f"# KDE against the normalizing flow across dimensions: {p['scenario']} family, driver {p['driver']}"
@@ -201,19 +212,19 @@ def render(summary: pd.DataFrame, table: pd.DataFrame, identity: dict, call: str
         "- " + _crossover_words(summary, RISK, "the risk (|log(P / true P)| of the P under the fitted density)"),
         "",
         f"Who wins each cell (U test p < {ALPHA}, two-sided; `**`: also after Holm's correction over the cells of "
-        "that metric; `-`: not separated):",
+        "that metric; in brackets: only the median ahead, not separated):",
         "",
         "Held-out log-likelihood:",
         "",
-        _markdown(winners(summary, "loglik_test")),
+        _markdown(winners(summary, "loglik_test"), skip),
         "",
         "Pareto-front log-likelihood:",
         "",
-        _markdown(winners(summary, "loglik_front")),
+        _markdown(winners(summary, "loglik_front"), skip),
         "",
         "Risk, |log(P / true P)|:",
         "",
-        _markdown(winners(summary, RISK)),
+        _markdown(winners(summary, RISK), skip),
         "",
         f"With R repetitions per estimator the exact U test cannot go below 2 / C(2R, R): "
         f"{min_u_test_p(5, 5):.4f} for 5, {min_u_test_p(6, 6):.4f} for 6; `(min)` in the tables marks a cell at "
@@ -224,7 +235,7 @@ def render(summary: pd.DataFrame, table: pd.DataFrame, identity: dict, call: str
         f"- Dimensions d = {', '.join(map(str, p['dims']))} (scenarios "
         + ", ".join(f"{d}: {s}" for d, s in sorted(_scenarios(table).items())) + f"); sizes n = "
         f"{', '.join(map(str, p['sizes']))}; {p['repetitions']} repetitions per cell; fewer: {fewer}; not run: "
-        f"{skip}.",
+        f"{skipped}.",
         "- Per unit: a fresh data set of n events drawn from the world of that d, the KDE (Gaussian, leave-one-out "
         "bandwidth) and the flow (the study's protocol"
         + (f", overrides {p['flow']}" if p["flow"] else "") + ") fitted on it; "
