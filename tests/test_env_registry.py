@@ -44,7 +44,7 @@ def test_class_names_fix_their_scenario():
 
 def test_an_env_refuses_a_scenario_it_cannot_run():
     from envs.cut_in import CutInEnv
-    from envs.cut_out import CutOutEnv
+    from envs.scenarios.cut_out.env import CutOutEnv
 
     with pytest.raises(ValueError, match="CutOutEnv runs cut-out, not 'lead-braking'"):
         CutOutEnv(scenario="lead-braking")
@@ -52,3 +52,15 @@ def test_an_env_refuses_a_scenario_it_cannot_run():
         CutInEnv(scenario="cut-out")
     with pytest.raises(ValueError, match="unknown scenario"):
         ScenarioVectorEnv(1, scenario="cut-sideways")
+
+
+@pytest.mark.parametrize("name", list(SCENARIOS))
+def test_each_spec_agrees_with_its_kernel(name):
+    # the spec is what the rest of the code reads; the kernel is what simulates: names, units and rule the same
+    # (the K-profile kernels share lead braking's rule)
+    spec = SCENARIOS[name]
+    k = spec.kernel
+    rule = getattr(k, "DRIVER_RULE", None)
+    assert (rule if rule is not None else SCENARIOS["lead-braking"].kernel.DRIVER_RULE) == spec.driver_rule
+    units = k.PARAM_UNITS if isinstance(k.PARAM_UNITS, tuple) else tuple(k.PARAM_UNITS[p] for p in k.PARAM_NAMES)
+    assert tuple(k.PARAM_NAMES) == spec.param_names and units == spec.units

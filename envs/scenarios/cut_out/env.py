@@ -1,4 +1,5 @@
-"""The cut-out as a highway-env environment (envs.scenarios.cut_out defines the scenario)."""
+"""The cut-out as a highway-env environment (the kernel beside it, envs.scenarios.cut_out.kernel, defines the
+scenario)."""
 
 from __future__ import annotations
 
@@ -7,7 +8,7 @@ from highway_env.road.road import Road
 
 from envs.highway_base import EgoVehicle, _BoxVehicle
 from envs.scenario_env import ScenarioEnv, StationaryVehicle
-from envs.scenarios import cut_out as k
+from envs.scenarios.cut_out import kernel as k
 
 
 class CutOutVehicle(_BoxVehicle):

@@ -1,4 +1,4 @@
-"""Cut-out: x = (ego_speed [m/s], gap [m], lateral_speed [m/s], obstacle_distance [m]).
+"""The cut-out's kernel: x = (ego_speed [m/s], gap [m], lateral_speed [m/s], obstacle_distance [m]).
 
 At t = 0 the lead drives in the ego lane `gap` metres ahead (bumper to bumper) at the ego's speed and starts to
 leave the lane at the constant `lateral_speed` until it is on the adjacent lane centre (3.5 m aside); a stationary
@@ -24,9 +24,7 @@ from envs.scenarios.common import (
     validate_params,
 )
 
-NAME = "cut-out"
-PARAM_NAMES: tuple[str, ...] = ("ego_speed", "gap", "lateral_speed", "obstacle_distance")
-PARAM_UNITS: tuple[str, ...] = ("m/s", "m", "m/s", "m")
+from envs.scenarios.cut_out import NAME, PARAM_NAMES, PARAM_UNITS  # noqa: E402 (the spec: one place)
 STRICTLY_POSITIVE = (True, True, True, True)
 """Valid set: every parameter finite and > 0."""
 RANDOM_LOW = np.array([5.0, 5.0, 0.1, 2.0])
