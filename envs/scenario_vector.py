@@ -45,7 +45,7 @@ class CutOutVectorEnv(ScenarioVectorEnv):
 
 
 class CutInJRCVectorEnv(ScenarioVectorEnv):
-    """The JRC's cut-in (envs.scenarios.cut_in_jrc), n runs (X rows: ego_speed, cutin_speed, lateral_speed, distance)."""
+    """The JRC's cut-in (envs/scenarios/cut_in_jrc/), n runs (X rows: ego_speed, cutin_speed, lateral_speed, distance)."""
 
     scenario = "cut-in-jrc"
 

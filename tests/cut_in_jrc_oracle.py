@@ -1,4 +1,4 @@
-"""Plain-Python transcription of the `cut-in-jrc` scenario (envs/scenarios/cut_in_jrc.py's docstring, read as a
+"""Plain-Python transcription of the `cut-in-jrc` scenario (envs/scenarios/cut_in_jrc/kernel.py's docstring, read as a
 spec), written apart from `envs`: the tests' oracle. One run at a time, no compiled code; the drivers are
 tests/r157_oracle.py's (with the cut-in rules).
 """

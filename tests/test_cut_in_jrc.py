@@ -1,4 +1,4 @@
-"""The `cut-in-jrc` scenario (envs.scenarios.cut_in_jrc): single env, vector env and fused rollout against each
+"""The `cut-in-jrc` scenario (envs/scenarios/cut_in_jrc/): single env, vector env and fused rollout against each
 other (exactly) and against a plain-Python oracle (tests/cut_in_jrc_oracle.py), which without its ramp is also the
 oracle of the plain cut-in with every driver; its ramp, its horizon, its valid set. The agreement with the JRC code itself: tests/test_jrc_agreement.py (needs a JRC snapshot)."""
 
@@ -16,7 +16,7 @@ from envs.drivers import DRIVERS, Driver
 from envs.fsm import FSM
 from envs.scenario_vector import CutInJRCVectorEnv, ScenarioVectorEnv
 from envs.scenarios import get_scenario
-from envs.scenarios import cut_in_jrc as k
+from envs.scenarios.cut_in_jrc import kernel as k
 
 SCENARIO = "cut-in-jrc"
 KEYS = ("collision", "min_ttc", "impact_speed")

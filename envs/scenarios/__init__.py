@@ -7,16 +7,16 @@ names them.
 
 A scenario's kernel holds its valid set, the initial state, the other vehicles' motion, what the ego perceives and
 the outcome records, as compiled functions on one state row (reset_run, step_run, write_obs) shared by its
-highway-env env, its vector env and its fused rollout. The cut-out is one folder (envs/scenarios/cut_out/: the spec
-in its __init__, kernel.py, env.py) imported below; the others are still a kernel module here, an env module in
-envs/ and an entry in SCENARIOS. Adding a scenario as a folder: the folder (spec, kernel, env: a small subclass of
+highway-env env, its vector env and its fused rollout. The cut-out and the JRC's cut-in are one folder each
+(e.g. envs/scenarios/cut_out/: the spec in its __init__, kernel.py, env.py) imported below; the others are still a
+kernel module here, an env module in envs/ and an entry in SCENARIOS. Adding a scenario as a folder: the folder (spec, kernel, env: a small subclass of
 envs.scenario_env.ScenarioEnv), one import and one line in SCENARIOS (registered from there with
 kwargs={"scenario": name}: the vector env is envs.vector.ScenarioVectorEnv for every scenario), its tests.
 """
 
 from __future__ import annotations
 
-from envs.scenarios import cut_out
+from envs.scenarios import cut_in_jrc, cut_out
 from envs.scenarios.spec import Scenario
 
 SCENARIOS: dict[str, Scenario] = {
@@ -42,16 +42,7 @@ SCENARIOS: dict[str, Scenario] = {
         other_vehicles=("lead vehicle",),
         check_params=((30.0, 20.0, 4.0, 10.0), (25.0, 40.0, 2.0, 30.0)),
     ),
-    "cut-in-jrc": Scenario(
-        "cut-in-jrc", "scenario_risk/CutInJRC-v0", "envs.scenarios.cut_in_jrc",
-        ("ego_speed", "cutin_speed", "lateral_speed", "distance"), ("m/s", "m/s", "m/s", "m"), 0,
-        "the cut-in as the JRC reference loop runs it: the lateral speed ramps up before the nominal start",
-        "envs.cut_in_jrc:CutInJRCEnv", "envs.scenario_vector:CutInJRCVectorEnv",
-        param_labels=("ego speed", "speed of the cut-in vehicle", "lateral speed the cut-in vehicle reaches",
-                      "gap at the nominal start: cut-in's rear to ego's front"),
-        other_vehicles=("cut-in vehicle",),
-        check_params=((30.0, 20.0, 0.8, 12.0), (25.0, 25.0, 1.0, 30.0)),
-    ),
+    "cut-in-jrc": cut_in_jrc.SCENARIO,
 }
 """The registered scenarios; the cut-in is the default everywhere."""
 

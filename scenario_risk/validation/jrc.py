@@ -9,7 +9,7 @@ outcome with every disagreement classified.
 
     python scripts/validate/compare_jrc.py [--n 1000] [--seed 0] [--jrc PATH] [--check-harness]
 
-Scenarios: our cut-in (scenario.md: starts at the nominal start), `cut-in-jrc` (envs.scenarios.cut_in_jrc: the
+Scenarios: our cut-in (scenario.md: starts at the nominal start), `cut-in-jrc` (envs/scenarios/cut_in_jrc/: the
 JRC loop's cut-in, lateral-speed ramp included; the same JRC runs, on the same draws as the cut-in), cut-out and
 lead braking. For the cut-in it also prints the agreement of three mappings of a JRC case onto our cut-in's
 parameters (cut_in_mappings): can our cut-in reproduce the JRC's by a choice of parameters?

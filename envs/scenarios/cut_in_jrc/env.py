@@ -1,4 +1,5 @@
-"""The JRC's cut-in as a highway-env environment (envs.scenarios.cut_in_jrc defines the scenario)."""
+"""The JRC's cut-in as a highway-env environment (the kernel beside it, envs.scenarios.cut_in_jrc.kernel, defines
+the scenario)."""
 
 from __future__ import annotations
 
@@ -7,7 +8,7 @@ from highway_env.road.road import Road
 
 from envs.highway_base import EgoVehicle, _BoxVehicle
 from envs.scenario_env import ScenarioEnv
-from envs.scenarios import cut_in_jrc as k
+from envs.scenarios.cut_in_jrc import kernel as k
 
 
 class RampCutInVehicle(_BoxVehicle):

@@ -1,4 +1,4 @@
-"""The JRC's cut-in: x = (ego_speed [m/s], cutin_speed [m/s], lateral_speed [m/s], distance [m]), the cut-in as
+"""The JRC's cut-in (its kernel): x = (ego_speed [m/s], cutin_speed [m/s], lateral_speed [m/s], distance [m]), the cut-in as
 the JRC reference code's cut-in loop (ec-jrc/JRC-FSM, utility/comparison_cut_in.py) runs it.
 
 The parameters mean what the JRC's loop variables mean: ego and cut-in speeds (constant for the cut-in vehicle),
@@ -42,9 +42,7 @@ from envs.physics import (
 )
 from envs.scenarios.common import OBS_DIM, valid_rows, validate_params, write_perceived  # noqa: F401 (envs.vector reads it)
 
-NAME = "cut-in-jrc"
-PARAM_NAMES: tuple[str, ...] = ("ego_speed", "cutin_speed", "lateral_speed", "distance")
-PARAM_UNITS: tuple[str, ...] = ("m/s", "m/s", "m/s", "m")
+from envs.scenarios.cut_in_jrc import NAME, PARAM_NAMES, PARAM_UNITS  # noqa: E402 (the spec: one place)
 UNITS = PARAM_UNITS
 STRICTLY_POSITIVE = (True, False, True, True)
 """Valid set of the cut-in: ego_speed, lateral_speed, distance > 0, cutin_speed >= 0; and LATERAL_SPEED_MAX."""
