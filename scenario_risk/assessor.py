@@ -344,6 +344,9 @@ class Assessor:
         while True:
             n = len(first.out)
             n_plan = crude_runs_needed(int(first.out["collision"].sum()), n, req.target)
+            # ceiling min(PILOT_SHARE * crude_limit, cap): compare's shared pilot stops earlier, at PILOT_SHARE *
+            # min(crude_limit, cap - n) (1e5 runs, not 1e6, with the defaults); merging the two moves seeded
+            # numbers (measured: the comment at the top of scenario_risk/compare.py)
             more = pilot_growth([n_plan], [min(self.crude_limit, req.cap - n)], n,
                                 min(PILOT_SHARE * self.crude_limit, req.cap))
             if not more:

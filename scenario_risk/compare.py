@@ -59,8 +59,24 @@ DEFAULT_REL_ERROR = 0.05
 # conservative interval from the two exact intervals takes its place.
 MIN_RATIO_COUNTS = 10
 # The run counts (the shared pilot's growth, the shared sample's size and extensions) follow scenario_risk.planning,
-# as the Assessor's do; the pilot's ceiling here is PILOT_SHARE of the smallest of the drivers' limits, each capped
-# by the runs left (the Assessor's: PILOT_SHARE of its limit, capped by max_simulations).
+# as the Assessor's do, but for one rule: when the pilot stops growing (`pilot_growth`'s ceiling). With n pilot runs
+# and cap = max_simulations, a pilot grows tenfold while some plan exceeds its limit min(crude_limit, cap - n) and
+#   here (_shared_pilot):         10 n <= PILOT_SHARE * min over the drivers of min(crude_limit, cap - n)
+#   Assessor (_crude_phase):      10 n <= min(PILOT_SHARE * crude_limit, cap)
+# They differ where cap - n < crude_limit, as with the defaults (cap 1e7, crude_limit 2e7, n_mc 1e4): the pilot here
+# stops at 1e5 runs (ceiling 4.95e5), the Assessor's at 1e6 (ceiling 1e6). Merging (the Assessor's rule here) changes
+# seeded comparisons wherever that step is taken: a driver whose plan from 1e5 runs exceeds its limit, P below about
+# 2e-4 at rel_error 0.05 (or a tighter target under a smaller cap). Measured for issue #23 (two analytic drivers,
+# P_ref 1e-2, seeds 0-2): at P = 5e-5 and 1e-4 every seed changed: 9e5 more pilot runs per driver (n_simulations
+# 1.36e6 -> 3.16e6), the reference's shared sample redrawn (P_ref 1.0306e-2 -> 0.9742e-2 at seed 0) and so every
+# ratio; the small driver's own estimate unchanged. At 1.6e-4 and 1.8e-4, one seed of three changed, once moving the
+# small driver from its own estimate onto the shared draws (paired ratio 1.737e-2 [1.654e-2, 1.825e-2] instead of the
+# independent 1.648e-2 [1.539e-2, 1.764e-2]); at 2e-4 and 1e-3 nothing. Built-in lead braking on its bundled data (the
+# paper's KDE, seed 0): unchanged at the defaults (no driver below 5e-3); at rel_error 0.02 and max_simulations 2e6
+# the pilot grows to 1e6 instead of staying at 1e4: n_simulations 3.19e6 -> 7.17e6, every shared driver's P and ratio
+# new. The other way round (compare's rule in the Assessor) changes assess: at P = 1e-4 its pilot stays at 1e5
+# (n_simulations 1.0e6 -> 1.1e5, P 9.965e-5 -> 9.499e-5 at seed 0). So the rules stay as they are until the seeded
+# numbers may move.
 
 
 # ---------------------------------------------------------------------------------------------------------------
@@ -373,7 +389,8 @@ def _check_request(drivers, reference, pairing, scenario, simulators, policies, 
 
 def _shared_pilot(density, assessors: dict, n_mc: int, target: float, cap: int, rng, valid_fn):
     """The shared first stage: n_mc draws every driver is simulated on, grown (`planning.pilot_growth`, with a
-    ceiling of PILOT_SHARE of the smallest crude limit) while some driver's crude plan exceeds its limit.
+    ceiling of PILOT_SHARE of the smallest limit, runs left included: not the Assessor's ceiling, see the comment
+    at the top of this module) while some driver's crude plan exceeds its limit.
     Returns (pilot runs, {driver: crude plan}, {driver: crude runs it may spend})."""
     hits = {d: 0 for d in assessors}
     n_pilot, n_next = 0, n_mc

@@ -78,7 +78,8 @@ def pilot_growth(plans: Sequence[int], limits: Sequence[int], n: int, ceiling: f
 
     plans: each system's crude_runs_needed from the pilot; limits: the crude runs each may spend. Where some plan
     exceeds its limit, a pilot PILOT_GROWTH times larger decides (a plan from few pilot collisions is pessimistic:
-    its lower bound of P lies far below P), unless that pilot would pass `ceiling` runs.
+    its lower bound of P lies far below P), unless that pilot would pass `ceiling` runs. The ceiling is the
+    caller's: the Assessor's and compare's differ (the comment at the top of scenario_risk/compare.py).
     """
     more = (PILOT_GROWTH - 1) * n
     if all(p <= lim for p, lim in zip(plans, limits)) or n + more > ceiling:
