@@ -98,11 +98,16 @@ def test_assess_says_each_event_as_its_scenario_spec_does():
     assert fixed == "cut-in at the fixed lateral speed 1.25 m/s"
 
 
+def _own_cut_in_module(rel: str) -> bool:
+    """The cut-in's own modules: envs/cut_in.py, envs/scenarios/cut_in.py, or its folder envs/scenarios/cut_in/."""
+    return rel in ("envs/cut_in.py", "envs/scenarios/cut_in.py") or rel.startswith("envs/scenarios/cut_in/")
+
+
 def test_no_cut_in_branch_outside_the_cut_ins_own_modules():
-    own = {"envs/scenarios/cut_in.py", "envs/cut_in.py"}
     pattern = re.compile(r"""[!=]= *["']cut-in["']""")
-    hits = [f"{p.relative_to(ROOT)}:{i}" for base in ("scenario_risk", "envs") for p in sorted((ROOT / base).rglob("*.py"))
-            if "__pycache__" not in p.parts and str(p.relative_to(ROOT)) not in own
+    files = [p for base in ("scenario_risk", "envs") for p in sorted((ROOT / base).rglob("*.py"))
+             if "__pycache__" not in p.parts and not _own_cut_in_module(p.relative_to(ROOT).as_posix())]
+    hits = [f"{p.relative_to(ROOT)}:{i}" for p in files
             for i, line in enumerate(p.read_text().splitlines(), 1) if pattern.search(line)]
     assert hits == []
 
