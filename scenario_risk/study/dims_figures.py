@@ -19,6 +19,9 @@ from scenario_risk.study.figures import ALPHA, COLORS, LABELS, WORLD_STYLE
 
 __all__ = ["write_dims_figures"]
 
+RISK_LABELS = {"kde": "KDE (P under the fit)", "nf": "NF (P under the fit)"}
+"""The densities' risk here is Assessor.estimate's ('auto', to rel_error), not the paper's procedure."""
+
 
 def _axes(n_panels: int, height: float = 3.4):
     import matplotlib
@@ -89,6 +92,7 @@ def _risk(table: pd.DataFrame):
     for ax, n in zip(axes, ns):
         t = table[table["n"] == n]
         for est, (label, color) in WORLD_STYLE.items():
+            label = RISK_LABELS.get(est, label)
             g = t[t["estimator"] == est]
             if g.empty:
                 continue

@@ -37,6 +37,19 @@ def _finite_ranks(v: pd.Series) -> np.ndarray:
     return np.nan_to_num(v.to_numpy(dtype=float), nan=np.nan, posinf=1e300)
 
 
+def _paired(diff: pd.Series, larger_is_better: bool) -> dict:
+    """The paired view of NF - KDE over the repetitions (same data set, same test draws): in how many the NF is
+    ahead, and the exact two-sided Wilcoxon signed-rank p-value (NaN with fewer than 2 pairs or all zero)."""
+    from scipy import stats
+
+    v = _finite_ranks(diff)
+    v = v[~np.isnan(v)] if larger_is_better else -v[~np.isnan(v)]
+    p = math.nan
+    if v.size >= 2 and np.any(v != 0):
+        p = float(stats.wilcoxon(np.clip(v, -1e300, 1e300), alternative="two-sided").pvalue)
+    return {"pairs": int(v.size), "nf_ahead": int(np.sum(v > 0)), "p_paired": p}
+
+
 def summarize_dims(table: pd.DataFrame) -> pd.DataFrame:
     """One row per (d, n, metric) for the likelihoods and the risk: KDE and NF medians and IQRs, the paired
     difference NF - KDE per repetition (median, IQR), the truth, the two-sided Mann-Whitney U p-value KDE vs NF,
@@ -65,6 +78,7 @@ def summarize_dims(table: pd.DataFrame) -> pd.DataFrame:
                     row.update({f"{est}_ratio_q25": q[0], f"{est}_ratio_median": q[1], f"{est}_ratio_q75": q[2],
                                 f"{est}_covers": float(e["holds_truth"].mean()) if len(e) else math.nan,
                                 f"{est}_units": int(len(e))})
+            row.update(_paired(paired, larger_is_better=metric in LIKELIHOODS))
             row["p_value"] = mann_whitney(_finite_ranks(kde[metric]), _finite_ranks(nf[metric]))
             row["min_p"] = min_u_test_p(len(kde), len(nf)) if len(kde) and len(nf) else math.nan
             rows.append(row)
@@ -75,15 +89,17 @@ def summarize_dims(table: pd.DataFrame) -> pd.DataFrame:
     return out
 
 
-def winners(summary: pd.DataFrame, metric: str) -> pd.DataFrame:
+def winners(summary: pd.DataFrame, metric: str, paired: bool = False) -> pd.DataFrame:
     """A (d x n) table of who wins a metric: 'NF' or 'KDE' where the U test separates them (p < 0.05), with '**'
     where it survives Holm's correction over the cells, '(NF)' or '(KDE)' where only the median is ahead (not
-    separated); '' where the cell has no result."""
+    separated); '' where the cell has no result. paired: each cell adds 'k/R', the repetitions in which the NF is
+    ahead of the KDE on the same data and test draws."""
     s = summary[summary["metric"] == metric]
     cell = {}
     for _, r in s.iterrows():
         who = "NF" if r["nf_better"] else "KDE"
-        cell[(r["d"], r["n"])] = (who + ("**" if r["holm"] else "")) if r["p_value"] < ALPHA else f"({who})"
+        word = (who + ("**" if r["holm"] else "")) if r["p_value"] < ALPHA else f"({who})"
+        cell[(r["d"], r["n"])] = f"{word} {r['nf_ahead']}/{r['pairs']}" if paired else word
     ds, ns = sorted(s["d"].unique()), sorted(s["n"].unique())
     return pd.DataFrame([[cell.get((d, n), "") for n in ns] for d in ds], index=pd.Index(ds, name="d"),
                         columns=pd.Index(ns, name="n"))
@@ -135,29 +151,38 @@ def _crossover_words(summary: pd.DataFrame, metric: str, words: str) -> str:
     cross = "; ".join(f"d = {d}: " + (f"from n = {n} on" if n is not None else "not at the largest n run")
                       for d, n in cn.items())
     reps = s["repetitions"]
+    every = s[(s["pairs"] >= 5) & (s["nf_ahead"] == s["pairs"])].sort_values(["n", "d"])
+    none = s[(s["pairs"] >= 5) & (s["nf_ahead"] == 0)].sort_values(["n", "d"])
+    cells = lambda g: ", ".join(f"(d {d}, n {n})" for d, n in zip(g["d"], g["n"])) or "none"  # noqa: E731
     return (f"On {words}, ahead with U test p < {ALPHA} ({reps.min()} to {reps.max()} repetitions a cell): "
-            + "; ".join(parts) + f". The NF beats the KDE at every larger n run: {cross}.")
+            + "; ".join(parts) + f". The NF beats the KDE at every larger n run: {cross}. Paired (same data, same "
+            f"test draws), the NF is ahead in every repetition (of at least 5) at {cells(every)}; the KDE in every "
+            f"one at {cells(none)}.")
 
 
 def _cell_table(summary: pd.DataFrame, metric: str) -> str:
     s = summary[summary["metric"] == metric].sort_values(["n", "d"])
     like = metric in LIKELIHOODS
-    head = ("| n | d | reps | KDE median [IQR] | NF median [IQR] | NF - KDE, paired median [IQR] | truth | p | Holm |"
+    head = ("| n | d | reps | KDE median [IQR] | NF median [IQR] | NF - KDE, paired median [IQR] | truth | p | Holm "
+            "| NF ahead | paired p |"
             if like else
-            "| n | d | reps | KDE abs log(P / true P) median | NF median | NF - KDE paired median | p | Holm |")
+            "| n | d | reps | KDE abs log(P / true P) median | NF median | NF - KDE paired median | p | Holm | NF ahead "
+            "| paired p |")
     lines = [head, "|" + "---:|" * (head.count("|") - 1)]
     for _, r in s.iterrows():
         p = f"{r['p_value']:.2g}" + (" (min)" if np.isclose(r["p_value"], r["min_p"]) else "")
         holm_word = "yes" if r["holm"] else "no"
+        pair = f"{r['nf_ahead']} of {r['pairs']} | {_fmt(r['p_paired'], '.2g')} |"
         if like:
             lines.append(f"| {r['n']} | {r['d']} | {r['repetitions']} | {_fmt(r['kde_median'])} "
                          f"[{_fmt(r['kde_q25'])}, {_fmt(r['kde_q75'])}] | {_fmt(r['nf_median'])} "
                          f"[{_fmt(r['nf_q25'])}, {_fmt(r['nf_q75'])}] | {_fmt(r['diff_median'], '+.2f')} "
                          f"[{_fmt(r['diff_q25'], '+.2f')}, {_fmt(r['diff_q75'], '+.2f')}] | "
-                         f"{_fmt(r['truth_median'])} | {p} | {holm_word} |")
+                         f"{_fmt(r['truth_median'])} | {p} | {holm_word} | {pair}")
         else:
             lines.append(f"| {r['n']} | {r['d']} | {r['repetitions']} | {_fmt(r['kde_median'], '.3f')} | "
-                         f"{_fmt(r['nf_median'], '.3f')} | {_fmt(r['diff_median'], '+.3f')} | {p} | {holm_word} |")
+                         f"{_fmt(r['nf_median'], '.3f')} | {_fmt(r['diff_median'], '+.3f')} | {p} | {holm_word} | "
+                         f"{pair}")
     return "\n".join(lines)
 
 
@@ -212,23 +237,29 @@ def render(summary: pd.DataFrame, table: pd.DataFrame, identity: dict, call: str
         "- " + _crossover_words(summary, RISK, "the risk (|log(P / true P)| of the P under the fitted density)"),
         "",
         f"Who wins each cell (U test p < {ALPHA}, two-sided; `**`: also after Holm's correction over the cells of "
-        "that metric; in brackets: only the median ahead, not separated):",
+        "that metric; in brackets: only the median ahead, not separated; then k/R: the repetitions of the cell in "
+        "which the NF is ahead of the KDE on the same data set and test draws, the paired view):",
         "",
         "Held-out log-likelihood:",
         "",
-        _markdown(winners(summary, "loglik_test"), skip),
+        _markdown(winners(summary, "loglik_test", paired=True), skip),
         "",
         "Pareto-front log-likelihood:",
         "",
-        _markdown(winners(summary, "loglik_front"), skip),
+        _markdown(winners(summary, "loglik_front", paired=True), skip),
         "",
         "Risk, |log(P / true P)|:",
         "",
-        _markdown(winners(summary, RISK), skip),
+        _markdown(winners(summary, RISK, paired=True), skip),
         "",
         f"With R repetitions per estimator the exact U test cannot go below 2 / C(2R, R): "
         f"{min_u_test_p(5, 5):.4f} for 5, {min_u_test_p(6, 6):.4f} for 6; `(min)` in the tables marks a cell at "
-        "that floor (every repetition of one estimator above every one of the other).",
+        "that floor (every repetition of one estimator above every one of the other). The U test is the paper's "
+        "comparison and ignores that both estimators of a repetition saw the same data and the same test draws; "
+        "the paired columns use it (NF ahead in k of R repetitions; the exact Wilcoxon signed-rank test, whose "
+        "floor is 2 / 2^R: 0.031 for 6 pairs, 0.0625 for 5). A test set's mean log-likelihood swings with its "
+        "farthest draws (heavy-tailed speed drops), which moves both estimators of a repetition together: that "
+        "common noise is what the unpaired test cannot remove.",
         "",
         "## Design",
         "",
