@@ -104,7 +104,8 @@ def _imports(module: str) -> set[str]:
 
 
 def test_the_rules_read_tracks_only_and_nothing_imports_in_a_circle():
-    allowed = {"scenario_risk.data.tracks", "scenario_risk.data.lane_change"}
+    allowed = {"scenario_risk.data.tracks", "scenario_risk.data.lane_change",
+               "scenario_risk.data.profile_fit"}  # pure math of the braking profile (lead_braking_rule)
     for rule in RULES:
         used = {n for n in _imports(rule) if n.count(".") == 2 or n in allowed}
         assert {n for n in used if n.count(".") == 2} <= allowed, rule  # no reader, no dispatcher, no other rule

@@ -36,7 +36,8 @@ def test_the_derived_tables_are_the_entries():
     assert RULES == {n: d.rule for n, d in SCENARIO_DATA.items() if d.rule is not None}
     assert set(BUNDLES) == {"cut-in", "cut-out", "lead-braking", "lead-braking-k4", "lead-braking-k8",
                             "lead-braking-k16"}
-    assert set(RULES) == {"cut-in", "cut-out", "lead-braking"}
+    assert set(RULES) == {"cut-in", "cut-out", "lead-braking", "lead-braking-k4", "lead-braking-k8",
+                          "lead-braking-k16"}
 
 
 @pytest.mark.parametrize("name", [n for n, d in SCENARIO_DATA.items() if d.bundle is not None])

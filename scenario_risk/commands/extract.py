@@ -29,8 +29,9 @@ def add_arguments(parser: argparse.ArgumentParser, what: str) -> None:
                         "(or the data set's folder, whose data/ holds them)")  # fmt: skip
     parser.add_argument("--out", type=Path, required=True, help="output table, .csv or .parquet")
     parser.add_argument("--scenario", default="cut-in",
-                        help="cut-in (default), cut-out or lead-braking: the rule and the table's columns "
-                             "(the scenario's parameters, then ids and frames)")  # fmt: skip
+                        help="cut-in (default), cut-out, lead-braking or lead-braking-k4|k8|k16 (the same "
+                             "events with their braking profile's 4, 8, 16 coefficients fitted): the rule and the "
+                             "table's columns (the scenario's parameters, then ids and frames)")  # fmt: skip
     parser.add_argument("--max-revealed-speed", type=_speed, default=None, metavar="V",
                         help="cut-out only: keep the cut-outs whose revealed vehicle drives at most V m/s at the "
                              "start of the lane change (the scenario's obstacle stands still; default: keep "

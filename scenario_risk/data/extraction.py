@@ -3,9 +3,11 @@
     from scenario_risk.data.extraction import extract, extract_highd
     table = extract("highD/data", dataset="highd", scenario="cut-in")     # or "lead-braking", "cut-out"
     table = extract("exiD/data", dataset="exid")                           # the entries' and exits' cut-ins
+    table = extract("highD/data", scenario="lead-braking-k8")    # lead braking with 8 profile coefficients
 
 Each rule is one module with `NEEDS` (the optional Tracks fields it reads) and a function Tracks -> table:
-cut_in_rule, lead_braking_rule, cut_out_rule (docs/data.md states them).
+cut_in_rule, lead_braking_rule, cut_out_rule (docs/data.md states them); lead-braking-k4, -k8, -k16 are the
+lead-braking rule with K coefficients fitted to each event's braking profile (profile_fit).
 """
 
 from __future__ import annotations
@@ -26,7 +28,7 @@ __all__ = ["RULES", "Rule", "check_dataset", "check_scenario", "extract", "extra
 RULES: dict[str, Rule] = {name: d.rule for name, d in SCENARIO_DATA.items() if d.rule is not None}
 """The scenarios with an extraction rule, by name (each rule is its ScenarioData's, scenario_risk/data/spec.py)."""
 INT_COLUMNS = ("recording_id", "vehicle_id", "ego_id", "revealed_id", "frame", "frame_t3", "frame_t5", "frame_end",
-               "driving_direction")  # fmt: skip
+               "driving_direction", "profile_resolved")  # fmt: skip
 
 
 def check_scenario(scenario: str | Scenario | ScenarioData) -> ScenarioData:
@@ -73,7 +75,8 @@ def extract(folder: str | os.PathLike, dataset: str = "highd", scenario: str | S
     provenance.
 
     dataset: "highd" or "exid" (the folder holds XX_recordingMeta.csv, XX_tracksMeta.csv, XX_tracks.csv, or has
-    a data/ subfolder that does). scenario: "cut-in" (the default), "lead-braking" or "cut-out".
+    a data/ subfolder that does). scenario: "cut-in" (the default), "lead-braking", "lead-braking-k4", "-k8",
+    "-k16" (the same events, with the braking profile's coefficients) or "cut-out".
     max_revealed_speed [m/s]: cut-out only; keep the cut-outs whose revealed vehicle is at most this fast.
     progress: a bar over the recordings on stderr, shown only when stderr is a terminal (tqdm's disable=None).
     Unknown data set or scenario, or an option that does not fit it: ValueError (InputError) before any file is

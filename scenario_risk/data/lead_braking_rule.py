@@ -23,6 +23,12 @@ deceleration = speed lost / duration and the speed lost):
 The scenario's lead starts at the ego's speed; in the data it need not: `lead_speed` = v(t_s) is written beside
 the parameters (with ids, the frames t_s and t_e, the direction and the lead's class) so that users can see or
 filter how far the data are from that assumption.
+
+With a braking profile (lead-braking-k{K}, K > 0; extract_lead_braking(tracks, K)): the same events and base
+parameters, then profile_1..profile_K fitted to the lead's speeds over t_s..t_e (scenario_risk.data.profile_fit:
+least squares of the normalised speed profile over the normalised time u = (t - t_s) / (t_e - t_s)), and, after
+PROVENANCE, `profile_resolved` (how many of the K the event's frames resolve; the others are 0) and `profile_rms`
+(the fit's root-mean-square residual, a share of the speed drop).
 """
 
 from __future__ import annotations
@@ -31,6 +37,7 @@ import numpy as np
 import pandas as pd
 
 from envs.scenarios import get_scenario
+from scenario_risk.data.profile_fit import fit_profile
 from scenario_risk.data.tracks import Tracks, keep_valid
 
 SCENARIO = "lead-braking"
@@ -42,6 +49,8 @@ REST_THRESHOLD_MPS2 = 0.0
 """a [m/s^2] at or above which the lead is not braking: a braking is a run of frames below it."""
 PROVENANCE = ("recording_id", "vehicle_id", "ego_id", "frame", "frame_end", "driving_direction", "lead_class",
               "lead_speed")  # fmt: skip
+PROFILE_PROVENANCE = ("profile_resolved", "profile_rms")
+"""Columns after PROVENANCE with a braking profile (K > 0): coefficients fitted, residual of the fit [1]."""
 
 
 def braking_events(accel: np.ndarray, speed: np.ndarray) -> list[tuple[int, int]]:
@@ -62,8 +71,29 @@ def braking_events(accel: np.ndarray, speed: np.ndarray) -> list[tuple[int, int]
     return events
 
 
-def extract_lead_braking(tracks: Tracks) -> pd.DataFrame:
-    """Lead-braking events of one recording (the module's rule): param_names, then PROVENANCE, one row each."""
+def scenario_name(K: int) -> str:
+    """The scenario whose parameters the rule gives with K profile coefficients: lead-braking, lead-braking-k{K}."""
+    return SCENARIO if K == 0 else f"{SCENARIO}-k{K}"
+
+
+def profile_columns(speed: np.ndarray, K: int) -> dict[str, float]:
+    """profile_1..profile_K and PROFILE_PROVENANCE of an event from the lead's speeds (n,) [m/s] over t_s..t_e;
+    NaN coefficients where the speed does not fall (no event: keep_valid drops the row)."""
+    if not speed[0] > speed[-1]:
+        return {**{f"profile_{k}": np.nan for k in range(1, K + 1)}, "profile_resolved": 0, "profile_rms": np.nan}
+    fit = fit_profile(speed, K)
+    return {**{f"profile_{k}": float(c) for k, c in enumerate(fit.coefficients, 1)},
+            "profile_resolved": fit.resolved, "profile_rms": fit.rms}  # fmt: skip
+
+
+def extract_lead_braking(tracks: Tracks, K: int = 0) -> pd.DataFrame:
+    """Lead-braking events of one recording (the module's rule): param_names, then PROVENANCE, one row each.
+
+    K > 0: the lead-braking-k{K} table, the base parameters, profile_1..profile_K, PROVENANCE, then
+    PROFILE_PROVENANCE; K = 0 is the lead-braking table (no profile columns)."""
+    if not (isinstance(K, (int, np.integer)) and K >= 0):
+        raise ValueError(f"K must be a whole number >= 0, got {K!r}")
+    scenario = get_scenario(scenario_name(int(K)))
     v = tracks
     rows = []
     for lead, (s, e) in v.span.items():
@@ -94,6 +124,7 @@ def extract_lead_braking(tracks: Tracks) -> pd.DataFrame:
                 "driving_direction": int(v.direction[i_s]),
                 "lead_class": v.classes[lead],
                 "lead_speed": float(speed[0]),
+                **(profile_columns(speed, int(K)) if K else {}),
             })  # fmt: skip
-    columns = [*get_scenario(SCENARIO).param_names, *PROVENANCE]
-    return keep_valid(pd.DataFrame(rows, columns=columns), SCENARIO)
+    columns = [*scenario.param_names, *PROVENANCE, *(PROFILE_PROVENANCE if K else ())]
+    return keep_valid(pd.DataFrame(rows, columns=columns), scenario.name)

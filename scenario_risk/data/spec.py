@@ -14,6 +14,7 @@ from __future__ import annotations
 
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass
+from functools import partial
 from typing import Any
 
 import pandas as pd
@@ -93,7 +94,8 @@ class ScenarioData:
 def _profile(K: int) -> ScenarioData:
     name = f"lead-braking-k{K}"
     return ScenarioData(SCENARIOS[name], lambda: profile_world.WORLDS[name],
-                        BundleFiles(name, f"lead_braking_k{K}.csv", f"lead_braking_k{K}.json", 3000, 157))
+                        BundleFiles(name, f"lead_braking_k{K}.csv", f"lead_braking_k{K}.json", 3000, 157),
+                        Rule(lead_braking_rule.NEEDS, partial(lead_braking_rule.extract_lead_braking, K=K)))
 
 
 SCENARIO_DATA: dict[str, ScenarioData] = {d.name: d for d in (
