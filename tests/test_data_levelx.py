@@ -88,7 +88,11 @@ def test_exid_extraction_prints_nothing_on_stdout(both, tmp_path, capsys):
 
 
 DATA = Path(__file__).resolve().parents[1] / "scenario_risk" / "data"
-RULES = ("cut_in_rule", "lead_braking_rule", "cut_out_rule")
+RULES = ("cut_in_rule", "lead_braking_rule", "scenarios/cut_out/rule")  # paths under scenario_risk/data
+
+
+def _dotted(module: str) -> str:
+    return "scenario_risk.data." + module.replace("/", ".")
 
 
 def _imports(module: str) -> set[str]:
@@ -110,5 +114,5 @@ def test_the_rules_read_tracks_only_and_nothing_imports_in_a_circle():
         used = {n for n in _imports(rule) if n.count(".") == 2 or n in allowed}
         assert {n for n in used if n.count(".") == 2} <= allowed, rule  # no reader, no dispatcher, no other rule
     for module in ("tracks", "lane_change", "levelx"):
-        assert not any(r in n for n in _imports(module) for r in (*RULES, "extraction")), module
+        assert not any(n.startswith(_dotted(r)) for n in _imports(module) for r in (*RULES, "extraction")), module
     assert not any("extraction" in n for r in RULES for n in _imports(r))

@@ -70,6 +70,6 @@ CHAIN = Chain((
 
 WORLD = ExposureWorld(
     "cut-out", CHAIN, CutOutCoordinates(),
-    "scenario_risk.data.world('cut-out') (scenario_risk/data/cut_out_world.py): a chain of two-piece Student-t "
+    "scenario_risk.data.world('cut-out') (scenario_risk/data/scenarios/cut_out/world.py): a chain of two-piece Student-t "
     "laws on log ego speed, log time headway, log lateral speed, log time of the lead to the stationary vehicle",
 )  # fmt: skip
