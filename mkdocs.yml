@@ -70,5 +70,6 @@ nav:
       - Quick preset: study-quick/report.md
       - Quick, lead braking: study-quick-lead-braking/report.md
       - Quick, real TNO cut-ins: study-real-quick/report.md
+      - Across dimensions (lead braking, d = 4 to 20): study-dims/report.md
   - API reference: api.md
   - Changelog: changelog.md

@@ -218,3 +218,15 @@ def test_api_errors_are_value_errors():
     p = DIMS_PRESETS["dims"]
     assert (12, 10_000) not in p.cells and p.repetitions_of(20, 3000) == 5 and p.repetitions_of(4, 300) == 6
     assert len(set(p.units)) == p.n_units == sum(p.repetitions_of(*c) for c in p.cells)
+
+
+def test_a_grid_given_on_the_command_line_runs_whole():
+    """--dims/--sizes run their grid with the preset's repetitions and none of its cuts (the cut cells of the dims
+    preset run on their own so)."""
+    from scenario_risk.cli import build_parser
+    from scenario_risk.commands.study import _dims_preset
+
+    args = build_parser().parse_args(["study", "--preset", "dims", "--dims", "8,12,20", "--sizes", "10000"])
+    p = _dims_preset(args)
+    assert p.cells == [(8, 10_000), (12, 10_000), (20, 10_000)] and p.n_units == 18
+    assert _dims_preset(build_parser().parse_args(["study", "--preset", "dims"])) == DIMS_PRESETS["dims"]

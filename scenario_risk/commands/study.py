@@ -288,11 +288,8 @@ def _dims_preset(args: argparse.Namespace):
     changes = {"dims": args.dims, "sizes": args.sizes, "seed": args.seed, "scenario": args.scenario,
                "driver": args.driver}
     changes = {k: v for k, v in changes.items() if v is not None}
-    if changes.keys() & {"dims", "sizes"}:  # cells of the preset outside the new grid drop out
-        dims, sizes = changes.get("dims", preset.dims), changes.get("sizes", preset.sizes)
-        keep = {(int(d), int(n)) for d in dims for n in sizes}
-        changes["skip"] = tuple(c for c in preset.skip if tuple(c) in keep)
-        changes["fewer"] = tuple((c, r) for c, r in preset.fewer if tuple(c) in keep)
+    if changes.keys() & {"dims", "sizes"}:  # a grid given is run whole: the preset's cuts are for its own grid
+        changes["skip"], changes["fewer"] = (), ()
     return preset.with_(**changes) if changes else preset
 
 
