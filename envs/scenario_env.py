@@ -1,5 +1,5 @@
 """The highway-env side of the R157 scenarios beyond the cut-in: one small subclass per scenario
-(envs.lead_braking.LeadBrakingEnv, envs.scenarios.cut_out.env.CutOutEnv) on this base.
+(envs.scenarios.lead_braking.env.LeadBrakingEnv, envs.scenarios.cut_out.env.CutOutEnv) on this base.
 
 The vehicles move themselves on a highway-env road by the scenario's compiled scalar functions (the same ones the
 kernel calls), so this env, the native vector env and the fused rollout agree exactly; after each step the

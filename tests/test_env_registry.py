@@ -37,7 +37,7 @@ def test_class_names_fix_their_scenario():
         assert getattr(importlib.import_module(module), cls)(num_envs=1).scenario == name
         module, cls = spec.entry_point.split(":")
         assert getattr(importlib.import_module(module), cls)(scenario=name).scenario == name
-    from envs.lead_braking import LeadBrakingK8Env
+    from envs.scenarios.lead_braking.env import LeadBrakingK8Env
 
     assert LeadBrakingK8Env().scenario == "lead-braking-k8"
 

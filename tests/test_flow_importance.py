@@ -8,6 +8,7 @@ import math
 import warnings
 
 import numpy as np
+import pandas as pd
 import pytest
 
 from scenario_risk.assessor import Adaptive, Assessor, RiskWarning
@@ -139,3 +140,49 @@ def test_assess_refuses_a_bad_proposal(argv, words, capsys):
     rc, out, err = _assess([*argv, "--quiet"], capsys)
     assert rc == 2 and out == "" and "Traceback" not in err
     assert all(w in err for w in words), err
+
+
+# --- the validation script (scripts/validate/validate_flow_is.py): the corner and a scenario's stored truth ---------
+
+
+def _validation_script():
+    import importlib.util
+    from pathlib import Path
+
+    path = Path(__file__).resolve().parents[1] / "scripts" / "validate" / "validate_flow_is.py"
+    spec = importlib.util.spec_from_file_location("validate_flow_is", path)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def test_the_validation_script_runs_a_scenario_against_its_stored_truth(tmp_path, capsys):
+    # a corner and lead braking (d = 4) under its world, the KDE proposal, one seed: the scenario row's truth is the
+    # world's stored P; a rerun on the same CSV runs nothing again
+    from scenario_risk.data import world
+
+    script, csv = _validation_script(), tmp_path / "runs.csv"
+    argv = ["--seeds", "1", "--first-seed", "0", "--corners", "4:1e-3", "--scenario", "lead-braking",
+            "--proposal", "kde", "--csv", str(csv)]
+    assert script.main(argv) == 0
+    runs = script.read_runs(str(csv))
+    assert sorted(runs["problem"]) == ["corner", "lead-braking"] and runs["d"].tolist() == [4, 4]
+    row = runs.set_index("problem").loc["lead-braking"]
+    assert row["P"] == world("lead-braking").true_probability_of("cc_human") and row["driver"] == "cc_human"
+    assert row["P_std_error"] > 0 and row["ci_low"] < row["estimate"] < row["ci_high"]
+    out = capsys.readouterr().out
+    assert "| lead-braking (cc_human) | 4 | kde |" in out and "| corner | 4 | kde | 1e-03 |" in out
+    assert script.main(argv) == 0 and len(script.read_runs(str(csv))) == 2
+
+
+def test_the_validation_script_reads_runs_from_before_the_scenario_mode(tmp_path, capsys):
+    # a CSV without the 'problem' column (the corner's runs before --scenario) is summarised as the corner's
+    script, csv = _validation_script(), tmp_path / "old.csv"
+    cols = dict(d=4, proposal="kde", P=1e-3, estimate=[1.0e-3, 1.1e-3], std_error=5e-5, covered=True, reliable=True,
+                target_met=True, target=0.1, rel_half_width=0.09, n_simulations=15_000, n_final=1000,
+                max_simulations=10**7, seconds=1.0, seed=[0, 1])
+    pd.DataFrame(cols).to_csv(csv, index=False)
+    assert script.main(["--summarise", str(csv)]) == 0
+    out = capsys.readouterr().out
+    assert "| corner | 4 | kde | 1e-03 | 2 |" in out
+    assert math.isclose(script.summarise(script.read_runs(str(csv)))["mean/truth"].iloc[0], 1.05)

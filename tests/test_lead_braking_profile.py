@@ -1,4 +1,4 @@
-"""Lead braking with a braking profile (envs.scenarios.lead_braking_profile): K = 0 is today's lead braking bit for
+"""Lead braking with a braking profile (envs.scenarios.lead_braking.profile): K = 0 is today's lead braking bit for
 bit; the highway-env env, the vector env and the fused rollout agree exactly for K = 4 and 16 with every driver;
 the profile keeps the speed drop and the mean deceleration; a plain-numpy oracle of the profile."""
 
@@ -14,8 +14,8 @@ import envs
 from envs.drivers import DRIVERS, Driver, driver_id
 from envs.scenario_vector import LeadBrakingProfileVectorEnv, ScenarioVectorEnv
 from envs.scenarios import get_scenario
-from envs.scenarios import lead_braking_profile as profile
-from envs.scenarios.lead_braking import N_STATE as BASE_N_STATE
+from envs.scenarios.lead_braking import profile
+from envs.scenarios.lead_braking.kernel import N_STATE as BASE_N_STATE
 
 KEYS = ("collision", "min_ttc", "impact_speed")
 PROFILES = ("lead-braking-k4", "lead-braking-k16")
@@ -94,7 +94,7 @@ def test_zero_coefficients_and_the_state_rows_of_k0_are_todays_lead_braking(rng)
     n = 300
     state, obs = np.zeros((n, profile.n_state(0))), np.zeros((n, profile.OBS_DIM))
     base_state, base_obs = np.zeros((n, BASE_N_STATE)), np.zeros((n, profile.OBS_DIM))
-    from envs.scenarios import lead_braking as base
+    from envs.scenarios.lead_braking import kernel as base
 
     mask = np.ones(n, dtype=bool)
     profile.reset_batch(state, X[:n], mask, obs)

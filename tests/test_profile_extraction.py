@@ -1,6 +1,6 @@
 """The braking-profile coefficients of lead-braking-k4, -k8, -k16 from recordings (scenario_risk.data.profile_fit,
 lead_braking_rule with K > 0): against the scenario's own profile, the continuous one (exact) and the simulator's
-discrete-time one (envs.scenarios.lead_braking_profile.braking_factor, 0.1 s steps) planted in highD and exiD files
+discrete-time one (envs.scenarios.lead_braking.profile.braking_factor, 0.1 s steps) planted in highD and exiD files
 and read back through lxd-io; the edge cases; `extract` and `assess` end to end.
 
 The oracle's tolerance: the rule measures an event from the last frame at or before the braking's start to the
@@ -23,7 +23,7 @@ import pytest
 
 from envs.physics import DT_S
 from envs.scenarios import get_scenario
-from envs.scenarios import lead_braking_profile as kernel
+from envs.scenarios.lead_braking import profile as kernel
 from helpers.highd_scripted import CAR, FRAME_RATE, lane_centre
 from helpers.highd_scripted_r157 import LEAD_ALONG_M, TAU_S, Scene, accel_profile, constant, lead_braking_recording
 from helpers.levelx_recordings import DATASETS, planted_folder

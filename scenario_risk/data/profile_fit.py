@@ -1,6 +1,6 @@
 """The braking-profile coefficients of a recorded braking event: the lead-braking-k{K} parameters profile_1..K.
 
-The scenario (envs/scenarios/lead_braking_profile.py, docs/r157.md) brakes at deceleration * m(u) over the
+The scenario (envs/scenarios/lead_braking/profile.py, docs/r157.md) brakes at deceleration * m(u) over the
 normalised event time u = t / T in [0, 1], m(u) = h(u)^2 / (1 + sum_k c_k^2 / 2), h(u) = 1 + sum_k c_k cos(k pi u):
 m is the share of the speed drop lost per unit of u, so the share lost by u is
 

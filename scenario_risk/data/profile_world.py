@@ -6,7 +6,7 @@ world("lead-braking") exactly.
 
 x = the base parameters, drawn from scenario_risk.data.lead_braking_world.WORLD (the same draws for the same
 seed: `sample` draws x first from the generator, then the coefficients); c = the K cosine coefficients of the
-lead's braking profile (envs.scenarios.lead_braking_profile: deceleration(t) = deceleration * h(u)^2 / mean h^2,
+lead's braking profile (envs.scenarios.lead_braking.profile: deceleration(t) = deceleration * h(u)^2 / mean h^2,
 h(u) = 1 + sum_k c_k cos(k pi u), u = t / T). Every real c is a valid braking (never speeding up, the mean
 deceleration and the speed drop kept), so the Gaussian needs no truncation and the density is exact:
 log p = log p_lead_braking(x) + log N(c; ...), and integrating c out gives p_lead_braking.

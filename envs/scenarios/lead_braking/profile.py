@@ -1,7 +1,7 @@
 """Lead braking with a braking profile: x = (ego_speed, gap, deceleration, speed_drop, profile_1, ..., profile_K).
 
 The lead brakes from t = 0 until it has lost `speed_drop` (to standstill when speed_drop >= its speed), as in
-envs.scenarios.lead_braking, but its deceleration varies over the event. With the nominal event duration
+envs.scenarios.lead_braking.kernel, but its deceleration varies over the event. With the nominal event duration
 T = (v0 - v_target) / deceleration [s] and the normalised time u = t / T, the lead brakes at
 
     deceleration * m(u),   m(u) = h(u)^2 / (1 + sum_k c_k^2 / 2),   h(u) = 1 + sum_{k=1..K} c_k cos(k pi u)
@@ -10,15 +10,15 @@ so m >= 0 (the lead never speeds up while it brakes) and its mean over [0, 1] is
 orthogonal on [0, 1]): `deceleration` stays the mean deceleration and `speed_drop` the speed lost, for every
 real coefficient vector c = (profile_1, ..., profile_K). m is a density on [0, 1]: the share of the speed drop
 lost per unit of normalised time, and h its square root (docs/r157.md, "Lead braking with a braking profile").
-c = 0 is today's constant deceleration; K = 0 is envs.scenarios.lead_braking, bit for bit.
+c = 0 is today's constant deceleration; K = 0 is envs.scenarios.lead_braking.kernel, bit for bit.
 
 Discrete time: step j -> j + 1 (t_j = j dt) brakes at deceleration * m(u_j), u_j = (j + 1/2) dt / T (midpoint);
 where u_j >= 1 (the discrete sum ran short of the drop by less than a step) the lead finishes at the mean
 deceleration. Everything else (the ego's step, the records, early termination, the drivers' rule, the brake
-lights `other_accel` = the current -deceleration * m) is envs.scenarios.lead_braking's own compiled functions,
+lights `other_accel` = the current -deceleration * m) is envs.scenarios.lead_braking.kernel's own compiled functions,
 called with the current deceleration; this module adds only that deceleration.
 
-One module per K names the scenario (envs.scenarios.lead_braking_k4, _k8, _k16): its parameter names, state-row
+One module per K names the scenario (envs.scenarios.lead_braking.k4, k8, k16): its parameter names, state-row
 width and validation; the compiled functions here serve every K (K is the width of the row).
 """
 
@@ -31,7 +31,7 @@ from numba import njit, prange
 
 from envs.drivers import decide, initial_reaction
 from envs.physics import DT_S, HORIZON_STEPS, LENGTH_M, WIDTH_M
-from envs.scenarios import lead_braking as base
+from envs.scenarios.lead_braking import kernel as base
 from envs.scenarios.common import OBS_DIM, valid_rows, write_perceived  # noqa: F401  (OBS_DIM: the vector env's)
 
 BASE_NAMES = base.PARAM_NAMES

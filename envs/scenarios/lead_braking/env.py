@@ -1,5 +1,5 @@
-"""Lead-vehicle braking as a highway-env environment (envs.scenarios.lead_braking defines the scenario), and with
-a braking profile (envs.scenarios.lead_braking_profile: LeadBrakingK4Env, K8, K16)."""
+"""Lead-vehicle braking as a highway-env environment (envs.scenarios.lead_braking.kernel defines the scenario), and with
+a braking profile (envs.scenarios.lead_braking.profile: LeadBrakingK4Env, K8, K16)."""
 
 from __future__ import annotations
 
@@ -8,8 +8,8 @@ from highway_env.road.road import Road
 
 from envs.highway_base import EgoVehicle, _BoxVehicle
 from envs.scenario_env import ScenarioEnv
-from envs.scenarios import lead_braking as k
-from envs.scenarios import lead_braking_profile as p
+from envs.scenarios.lead_braking import kernel as k
+from envs.scenarios.lead_braking import profile as p
 
 
 class LeadVehicle(_BoxVehicle):
@@ -49,7 +49,7 @@ class LeadBrakingEnv(ScenarioEnv):
 
 
 class ProfileLeadVehicle(LeadVehicle):
-    """A lead whose deceleration over the braking follows its profile (envs.scenarios.lead_braking_profile):
+    """A lead whose deceleration over the braking follows its profile (envs.scenarios.lead_braking.profile):
     deceleration [m/s^2] is the mean, `profile` the K cosine coefficients; it counts its own steps from t = 0."""
 
     def __init__(self, road: Road, position, speed: float, target_speed: float, deceleration: float,

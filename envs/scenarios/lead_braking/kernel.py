@@ -18,9 +18,7 @@ from envs.drivers import RULE_EVENT, decide, initial_reaction
 from envs.physics import DT_S, HORIZON_STEPS, LENGTH_M, WIDTH_M, advance_ego, boxes_overlap
 from envs.scenarios.common import OBS_DIM, box_ttc, validate_params, valid_rows, write_perceived  # noqa: F401 (envs.vector reads it)
 
-NAME = "lead-braking"
-PARAM_NAMES: tuple[str, ...] = ("ego_speed", "gap", "deceleration", "speed_drop")
-PARAM_UNITS: tuple[str, ...] = ("m/s", "m", "m/s^2", "m/s")
+from envs.scenarios.lead_braking import NAME, PARAM_NAMES, PARAM_UNITS  # noqa: E402 (the spec: one place)
 STRICTLY_POSITIVE = (True, True, True, True)
 """Valid set: every parameter finite and > 0."""
 RANDOM_LOW = np.array([5.0, 5.0, 1.0, 2.0])

@@ -1,4 +1,4 @@
-"""Lead braking with a braking profile of 16 cosine coefficients (d = 20): envs.scenarios.lead_braking_profile at K = 16.
+"""Lead braking with a braking profile of 16 cosine coefficients (d = 20): envs.scenarios.lead_braking.profile at K = 16.
 
 x = (ego_speed, gap, deceleration, speed_drop, profile_1, ..., profile_16); the compiled functions are the
 profile module's, shared by every K; this module names the scenario, its state-row width and its valid set.
@@ -6,8 +6,8 @@ profile module's, shared by every K; this module names the scenario, its state-r
 
 from __future__ import annotations
 
-from envs.scenarios import lead_braking_profile as profile
-from envs.scenarios.lead_braking_profile import (  # noqa: F401  (the kernel interface: envs.vector, scenario_env)
+from envs.scenarios.lead_braking import profile
+from envs.scenarios.lead_braking.profile import (  # noqa: F401  (the kernel interface: envs.vector, scenario_env)
     COLLIDED, DONE, IMPACT, MIN_TTC, OBS_DIM, STEPS, record_step, reset_batch, reset_run, rollout_batch,
     step_batch, write_obs,
 )
