@@ -88,7 +88,7 @@ def test_exid_extraction_prints_nothing_on_stdout(both, tmp_path, capsys):
 
 
 DATA = Path(__file__).resolve().parents[1] / "scenario_risk" / "data"
-RULES = ("cut_in_rule", "lead_braking_rule", "scenarios/cut_out/rule")  # paths under scenario_risk/data
+RULES = ("cut_in_rule", "scenarios/lead_braking/rule", "scenarios/cut_out/rule")  # paths under scenario_risk/data
 
 
 def _dotted(module: str) -> str:
@@ -109,10 +109,10 @@ def _imports(module: str) -> set[str]:
 
 def test_the_rules_read_tracks_only_and_nothing_imports_in_a_circle():
     allowed = {"scenario_risk.data.tracks", "scenario_risk.data.lane_change",
-               "scenario_risk.data.profile_fit"}  # pure math of the braking profile (lead_braking_rule)
+               "scenario_risk.data.scenarios.lead_braking.profile_fit"}  # pure math of the braking profile
     for rule in RULES:
-        used = {n for n in _imports(rule) if n.count(".") == 2 or n in allowed}
-        assert {n for n in used if n.count(".") == 2} <= allowed, rule  # no reader, no dispatcher, no other rule
+        modules = {n for n in _imports(rule) if not any(n.startswith(f"{m}.") for m in allowed)}
+        assert modules <= allowed, (rule, modules - allowed)  # no reader, no dispatcher, no other rule
     for module in ("tracks", "lane_change", "levelx"):
         assert not any(n.startswith(_dotted(r)) for n in _imports(module) for r in (*RULES, "extraction")), module
     assert not any("extraction" in n for r in RULES for n in _imports(r))

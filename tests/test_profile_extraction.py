@@ -1,4 +1,4 @@
-"""The braking-profile coefficients of lead-braking-k4, -k8, -k16 from recordings (scenario_risk.data.profile_fit,
+"""The braking-profile coefficients of lead-braking-k4, -k8, -k16 from recordings (scenario_risk.data.scenarios.lead_braking.profile_fit,
 lead_braking_rule with K > 0): against the scenario's own profile, the continuous one (exact) and the simulator's
 discrete-time one (envs.scenarios.lead_braking.profile.braking_factor, 0.1 s steps) planted in highD and exiD files
 and read back through lxd-io; the edge cases; `extract` and `assess` end to end.
@@ -29,9 +29,9 @@ from helpers.highd_scripted_r157 import LEAD_ALONG_M, TAU_S, Scene, accel_profil
 from helpers.levelx_recordings import DATASETS, planted_folder
 from scenario_risk.cli import main
 from scenario_risk.data.extraction import extract
-from scenario_risk.data.lead_braking_rule import PROFILE_PROVENANCE, PROVENANCE
-from scenario_risk.data.profile_fit import fit_profile, resolvable, speed_profile
-from scenario_risk.data.profile_world import ProfileWorld
+from scenario_risk.data.scenarios.lead_braking.rule import PROFILE_PROVENANCE, PROVENANCE
+from scenario_risk.data.scenarios.lead_braking.profile_fit import fit_profile, resolvable, speed_profile
+from scenario_risk.data.scenarios.lead_braking.profile_world import ProfileWorld
 
 EXACT = 1e-9
 FRAME_TOLERANCE_S = 0.15
@@ -238,7 +238,7 @@ def test_k0_is_the_lead_braking_table(tmp_path):
     """On the lead-braking rule's own planted recording: K = 0 is lead-braking's table exactly (no profile
     columns), and lead-braking-k4 has its rows and columns, then the profile's."""
     from scenario_risk.data.extraction import extract_events
-    from scenario_risk.data.lead_braking_rule import NEEDS, extract_lead_braking
+    from scenario_risk.data.scenarios.lead_braking.rule import NEEDS, extract_lead_braking
     from scenario_risk.data.levelx import read_tracks
 
     folder, truth, _ = planted_folder(tmp_path, "highd", lead_braking_recording)

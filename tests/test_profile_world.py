@@ -1,4 +1,4 @@
-"""The braking-profile world (scenario_risk.data.profile_world): its 4-D marginal is world("lead-braking") exactly,
+"""The braking-profile world (scenario_risk.data.scenarios.lead_braking.profile_world): its 4-D marginal is world("lead-braking") exactly,
 its log-density is normalised and matches its sampler (whitened draws against their analytic law), and a scipy
 oracle of the conditional."""
 
@@ -13,8 +13,8 @@ from scipy import stats
 
 from envs.scenarios import get_scenario
 from scenario_risk.data import bundled, parameters, world
-from scenario_risk.data.lead_braking_world import A_MAX, A_REF
-from scenario_risk.data.profile_world import MEAN_1, MEAN_2, ProfileWorld, covariance
+from scenario_risk.data.scenarios.lead_braking.world import A_MAX, A_REF
+from scenario_risk.data.scenarios.lead_braking.profile_world import MEAN_1, MEAN_2, ProfileWorld, covariance
 
 PROFILES = ("lead-braking-k4", "lead-braking-k8", "lead-braking-k16")
 

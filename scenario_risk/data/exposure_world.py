@@ -2,7 +2,7 @@
 
 A world is a chain of conditionals on latent coordinates (scenario_risk.data.chain) and a triangular bijection
 from the scenario's parameters to those coordinates (log or logit coordinates, defined with each world:
-scenario_risk.data.lead_braking_world, scenario_risk.data.scenarios.cut_out.world). With Z = T(x),
+scenario_risk.data.scenarios.lead_braking.world, scenario_risk.data.scenarios.cut_out.world). With Z = T(x),
 
     log p(x) = log p_chain(T(x)) + log |det dT/dx|
 

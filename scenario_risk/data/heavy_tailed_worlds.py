@@ -1,7 +1,7 @@
 """Heavy-tailed exposures of lead braking and the cut-out: each world's own law with a Student-t (2 dof) outlier side.
 
 Real data have outlying events (a very long gap, a speed drop of 600 m/s) that the exposure worlds
-(scenario_risk.data.lead_braking_world, scenario_risk.data.scenarios.cut_out.world) almost never draw: their latent links are two-piece laws
+(scenario_risk.data.scenarios.lead_braking.world, scenario_risk.data.scenarios.cut_out.world) almost never draw: their latent links are two-piece laws
 with normal or 4-5 dof halves. Here two links of each world keep their mode, their slopes on the earlier coordinates
 and their two scales, and the right half (large values) becomes Student-t with 2 degrees of freedom (infinite
 variance: a power-law tail in the log, heavier than any power in the original units):
@@ -45,7 +45,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy import stats
 
-from scenario_risk.data import lead_braking_world
+from scenario_risk.data.scenarios.lead_braking import world as lead_braking_world
 from scenario_risk.data.scenarios.cut_out import world as cut_out_world
 from scenario_risk.data.chain import Chain, Link
 from scenario_risk.data.exposure_world import ExposureWorld

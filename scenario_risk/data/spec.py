@@ -7,7 +7,8 @@
     data.is_default                        # the cut-in: the default scenario of every command
 
 A scenario with data is one ScenarioData line in SCENARIO_DATA (explicit imports of its world and rule modules;
-the cut-out's is its folder's `DATA`, scenario_risk/data/scenarios/cut_out/, with its rule and world beside it);
+the cut-out's and lead braking's are their folders' `DATA`, scenario_risk/data/scenarios/<name>/, with their
+rules and worlds beside them);
 the code below passes the object down instead of looking its name up in one table per concern. The types are in
 scenario_risk.data.scenario_data (and importable from here).
 """
@@ -15,13 +16,12 @@ scenario_risk.data.scenario_data (and importable from here).
 from __future__ import annotations
 
 from collections.abc import Mapping
-from functools import partial
 
 from envs.scenarios import DEFAULT_SCENARIO, SCENARIOS, Scenario, get_scenario
-from scenario_risk.data import cut_in_rule, lead_braking_rule, lead_braking_world, profile_world, synthetic
+from scenario_risk.data import cut_in_rule, synthetic
 from scenario_risk.data.bundle_files import BundleFiles
 from scenario_risk.data.scenario_data import Rule, ScenarioData
-from scenario_risk.data.scenarios import cut_out
+from scenario_risk.data.scenarios import cut_out, lead_braking
 
 
 # The cut-in's valid set of scenario.md, per column: (strictly positive?, text of the rule); the other scenarios'
@@ -36,13 +36,6 @@ CUT_IN_MODEL = ("scenario_risk.data.SyntheticWorld() (scenario_risk/data/synthet
                 "two-piece Student-t laws on log ego speed, log speed ratio, log lateral speed, log time headway")
 
 
-def _profile(K: int) -> ScenarioData:
-    name = f"lead-braking-k{K}"
-    return ScenarioData(SCENARIOS[name], lambda: profile_world.WORLDS[name],
-                        BundleFiles(name, f"lead_braking_k{K}.csv", f"lead_braking_k{K}.json", 3000, 157),
-                        Rule(lead_braking_rule.NEEDS, partial(lead_braking_rule.extract_lead_braking, K=K)))
-
-
 SCENARIO_DATA: dict[str, ScenarioData] = {d.name: d for d in (
     ScenarioData(SCENARIOS["cut-in"], synthetic.SyntheticWorld,
                  BundleFiles("cut-in", "cutins.csv", "cutins.json", 2916, 2916),  # as many as the study took from highD
@@ -50,11 +43,9 @@ SCENARIO_DATA: dict[str, ScenarioData] = {d.name: d for d in (
                  column_rules=CUT_IN_RULES, optional_columns=("lateral_speed",), world_model=CUT_IN_MODEL,
                  world_expr="SyntheticWorld()", fixed_lateral_speed=True, real_data=("tno",), paper_data=True),
     cut_out.DATA,
-    ScenarioData(SCENARIOS["lead-braking"], lambda: lead_braking_world.WORLD,
-                 BundleFiles("lead-braking", "lead_braking.csv", "lead_braking.json", 3000, 157),
-                 Rule(lead_braking_rule.NEEDS, lead_braking_rule.extract_lead_braking)),
+    lead_braking.DATA,
     ScenarioData(SCENARIOS["cut-in-jrc"]),  # simulator only: no world, data or rule
-    _profile(4), _profile(8), _profile(16),  # base columns: lead_braking.csv's
+    *lead_braking.PROFILE_DATA.values(),
 )}
 """Every registered scenario's data side, in the order of envs.scenarios.SCENARIOS."""
 if tuple(SCENARIO_DATA) != tuple(SCENARIOS):  # a scenario registered on one side only

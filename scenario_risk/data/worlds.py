@@ -7,7 +7,7 @@
     w.true_probability, w.true_std_error     # the FSM's (floats); callable: w.true_probability("rss")
 
 "cut-in" is `SyntheticWorld()` (scenario_risk/data/synthetic.py), unchanged; the others are ExposureWorld
-instances (scenario_risk/data/lead_braking_world.py, scenarios/cut_out/world.py, profile_world.py). Which scenario has which
+instances (scenarios/lead_braking/world.py and profile_world.py, scenarios/cut_out/world.py). Which scenario has which
 world: its ScenarioData (scenario_risk/data/spec.py). What they store: world_facts.py.
 """
 

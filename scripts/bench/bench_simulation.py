@@ -57,8 +57,8 @@ def mixed_params(scenario: str, rng: np.random.Generator, n: int) -> np.ndarray:
 
 def with_profile(X: np.ndarray, K: int, rng: np.random.Generator) -> np.ndarray:
     """Lead-braking rows (n, 4) with K braking-profile coefficients drawn from the profile world's conditional law
-    given them (scenario_risk.data.profile_world); the deceleration clipped into its support (0, 10) m/s^2."""
-    from scenario_risk.data.profile_world import ProfileWorld
+    given them (scenario_risk.data.scenarios.lead_braking.profile_world); the deceleration clipped into its support (0, 10) m/s^2."""
+    from scenario_risk.data.scenarios.lead_braking.profile_world import ProfileWorld
 
     if K == 0:
         return X

@@ -13,7 +13,7 @@ positive and finite, inside the valid set (all > 0), nothing truncated. The map 
 log|det dZ/dx| = -log(ego_speed gap lateral_speed obstacle_distance).
 
 Sources and assumptions (docs/scenarios.md, "Exposure worlds of the R157 scenarios"):
-- Ego speed and time headway: as the lead-braking world (scenario_risk.data.lead_braking_world; motorway car
+- Ego speed and time headway: as the lead-braking world (scenario_risk.data.scenarios.lead_braking.world; motorway car
   following, lognormal-like headways, Vogel 2003 and highD fits).
 - Lateral speed: lane changes on motorways move at about 0.2-1.8 m/s, median 0.6-0.7 m/s (data.md; the cut-in
   world uses median 0.68 m/s). A lead that leaves the lane because of a stationary vehicle is assumed to move a

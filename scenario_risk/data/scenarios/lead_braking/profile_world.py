@@ -4,7 +4,7 @@ world("lead-braking") exactly.
 
     p(x, c) = p_lead_braking(x) * N(c; location(x), scale(x)^2 Sigma_K)
 
-x = the base parameters, drawn from scenario_risk.data.lead_braking_world.WORLD (the same draws for the same
+x = the base parameters, drawn from scenario_risk.data.scenarios.lead_braking.world.WORLD (the same draws for the same
 seed: `sample` draws x first from the generator, then the coefficients); c = the K cosine coefficients of the
 lead's braking profile (envs.scenarios.lead_braking.profile: deceleration(t) = deceleration * h(u)^2 / mean h^2,
 h(u) = 1 + sum_k c_k cos(k pi u), u = t / T). Every real c is a valid braking (never speeding up, the mean
@@ -37,8 +37,8 @@ import numpy as np
 from scipy.linalg import solve_triangular
 
 from scenario_risk.data.exposure_world import ExposureWorld
-from scenario_risk.data.lead_braking_world import A_MAX, A_REF
-from scenario_risk.data.lead_braking_world import WORLD as LEAD_BRAKING_WORLD
+from scenario_risk.data.scenarios.lead_braking.world import A_MAX, A_REF
+from scenario_risk.data.scenarios.lead_braking.world import WORLD as LEAD_BRAKING_WORLD
 from scenario_risk.data.world_facts import StoredFacts
 
 K_MAX = 16
@@ -91,7 +91,7 @@ class ProfileWorld(StoredFacts):
 
     @property
     def model(self) -> str:
-        return (f"scenario_risk.data.world('{self.scenario}') (scenario_risk/data/profile_world.py): "
+        return (f"scenario_risk.data.world('{self.scenario}') (scenario_risk/data/scenarios/lead_braking/profile_world.py): "
                 f"world('lead-braking') x a Gaussian of the {self.K} braking-profile coefficients given the deceleration "
                 "q = deceleration / 10 m/s^2: mean (1 - q) mu(logit q), covariance (1 - q)^2 Sigma (standard "
                 "deviations 0.2 / k, correlations 0.3^|j-k|)")

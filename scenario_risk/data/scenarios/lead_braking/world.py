@@ -83,6 +83,6 @@ CHAIN = Chain((
 
 WORLD = ExposureWorld(
     "lead-braking", CHAIN, LeadBrakingCoordinates(),
-    "scenario_risk.data.world('lead-braking') (scenario_risk/data/lead_braking_world.py): a chain of two-piece "
+    "scenario_risk.data.world('lead-braking') (scenario_risk/data/scenarios/lead_braking/world.py): a chain of two-piece "
     "Student-t laws on log ego speed, log time headway, logit deceleration / 10 m/s^2, log speed drop / speed",
 )  # fmt: skip

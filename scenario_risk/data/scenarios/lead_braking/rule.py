@@ -25,7 +25,7 @@ the parameters (with ids, the frames t_s and t_e, the direction and the lead's c
 filter how far the data are from that assumption.
 
 With a braking profile (lead-braking-k{K}, K > 0; extract_lead_braking(tracks, K)): the same events and base
-parameters, then profile_1..profile_K fitted to the lead's speeds over t_s..t_e (scenario_risk.data.profile_fit:
+parameters, then profile_1..profile_K fitted to the lead's speeds over t_s..t_e (scenario_risk.data.scenarios.lead_braking.profile_fit:
 least squares of the normalised speed profile over the normalised time u = (t - t_s) / (t_e - t_s)), and, after
 PROVENANCE, `profile_resolved` (how many of the K the event's frames resolve; the others are 0) and `profile_rms`
 (the fit's root-mean-square residual, a share of the speed drop).
@@ -37,7 +37,7 @@ import numpy as np
 import pandas as pd
 
 from envs.scenarios import get_scenario
-from scenario_risk.data.profile_fit import fit_profile
+from scenario_risk.data.scenarios.lead_braking.profile_fit import fit_profile
 from scenario_risk.data.tracks import Tracks, keep_valid
 
 SCENARIO = "lead-braking"
