@@ -44,7 +44,7 @@ def _register() -> None:
         )
     if CUT_IN_V1_ENV_ID not in gymnasium.registry:
         gymnasium.register(
-            id=CUT_IN_V1_ENV_ID, entry_point="envs.cut_in:CutInScenarioEnv",
+            id=CUT_IN_V1_ENV_ID, entry_point="envs.scenarios.cut_in.env:CutInScenarioEnv",
             vector_entry_point="envs.vector:ScenarioVectorEnv", kwargs={"scenario": "cut-in", "layout": "r157"},
             max_episode_steps=None, disable_env_checker=True,  # as above
         )

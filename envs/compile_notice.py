@@ -11,7 +11,7 @@ import importlib
 import sys
 from collections.abc import Sequence
 
-KERNEL_MODULES: tuple[str, ...] = ("envs.physics", "envs.fsm", "envs.scenarios.cut_in")
+KERNEL_MODULES: tuple[str, ...] = ("envs.physics", "envs.fsm", "envs.scenarios.cut_in.kernel")
 """Modules whose compiled (numba, cache=True) functions every simulation path calls (the fused rollout too)."""
 
 _shown = False

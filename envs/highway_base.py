@@ -1,7 +1,7 @@
 """What every scenario's highway-env environment shares: the box vehicles, the ego and its action, and the base
 env (10 Hz fixed, validated config, two straight 3.5 m lanes, headless frames, copyable for planning).
 
-`envs.cut_in.CutInEnv` and `envs.scenario_env.ScenarioEnv` (lead braking, cut-out, the JRC's cut-in) derive from
+`envs.scenarios.cut_in.env.CutInEnv` and `envs.scenario_env.ScenarioEnv` (lead braking, cut-out, the JRC's cut-in) derive from
 `FixedStepEnv`; each adds its vehicles, its outcome records and its end of the run.
 """
 

@@ -106,7 +106,7 @@ class ScenarioVectorEnv(VectorEnv):
 
 
 class CutInVectorEnv(ScenarioVectorEnv):
-    """The cut-in, n runs (X rows: ego_speed, cutin_speed, lateral_speed, distance); the kernel of envs.scenarios.cut_in.
+    """The cut-in, n runs (X rows: ego_speed, cutin_speed, lateral_speed, distance); the kernel of envs.scenarios.cut_in.kernel.
     early_termination: as in CutInEnv (valid for the FSM and the built-in drivers; False for other controllers)."""
 
     scenario = "cut-in"

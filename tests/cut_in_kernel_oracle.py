@@ -1,5 +1,5 @@
 """The cut-in's former fused FSM kernel (envs/kernel.py until the cut-in took the generic rollout of
-envs.scenarios.cut_in), kept verbatim as the tests' oracle: the slow simple version the generic rollout with the FSM
+envs.scenarios.cut_in.kernel), kept verbatim as the tests' oracle: the slow simple version the generic rollout with the FSM
 must equal bit for bit (tests/test_kernel_cut_in.py).
 """
 

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 import envs  # noqa: F401  (registers the ids)
-from envs.cut_in import ACCEL_BOUND
+from envs.scenarios.cut_in.env import ACCEL_BOUND
 from envs.observation import OBS_INDEX
 from envs.physics import DT_S
 

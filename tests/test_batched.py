@@ -9,7 +9,7 @@ from conftest import random_cutins
 
 import envs
 import spec_oracle
-from envs.cut_in import run_episodes
+from envs.scenarios.cut_in.env import run_episodes
 from envs.fsm import FSM, cfs, pfs
 
 

@@ -180,7 +180,7 @@ def test_registration_is_idempotent():
 
     importlib.reload(envs)
     envs._register()
-    assert gymnasium.spec(envs.ENV_ID).entry_point == "envs.cut_in:CutInEnv"
+    assert gymnasium.spec(envs.ENV_ID).entry_point == "envs.scenarios.cut_in.env:CutInEnv"
 
 
 def test_rgb_array_render():

@@ -8,7 +8,7 @@ import gymnasium
 import numpy as np
 
 import envs
-from envs.cut_in import RANDOM_PARAMS_HIGH, RANDOM_PARAMS_LOW
+from envs.scenarios.cut_in.env import RANDOM_PARAMS_HIGH, RANDOM_PARAMS_LOW
 from envs.fsm import FSM
 from envs.params import is_valid
 from envs.scenarios.common import OBS_FIELDS

@@ -43,7 +43,7 @@ def test_class_names_fix_their_scenario():
 
 
 def test_an_env_refuses_a_scenario_it_cannot_run():
-    from envs.cut_in import CutInEnv
+    from envs.scenarios.cut_in.env import CutInEnv
     from envs.scenarios.cut_out.env import CutOutEnv
 
     with pytest.raises(ValueError, match="CutOutEnv runs cut-out, not 'lead-braking'"):

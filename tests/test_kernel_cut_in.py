@@ -6,7 +6,7 @@ from __future__ import annotations
 import numpy as np
 
 import envs
-from envs.cut_in import RANDOM_PARAMS_HIGH, RANDOM_PARAMS_LOW
+from envs.scenarios.cut_in.env import RANDOM_PARAMS_HIGH, RANDOM_PARAMS_LOW
 from envs.params import is_valid
 from cut_in_kernel_oracle import rollout_batch as oracle_rollout_batch
 

@@ -80,7 +80,7 @@ def test_cut_in_with_the_other_drivers(driver, rng):
     X = random_cutins(rng, 400)
     fast = envs.rollout(X, controller=driver)
     vec = vector_runs("cut-in", X, Driver(driver, "cut-in"))
-    from envs.cut_in import run_episodes
+    from envs.scenarios.cut_in.env import run_episodes
 
     single = run_episodes(X[:40], policy=Driver(driver, "cut-in"))
     for key in KEYS:

@@ -8,29 +8,18 @@ names them.
 A scenario's kernel holds its valid set, the initial state, the other vehicles' motion, what the ego perceives and
 the outcome records, as compiled functions on one state row (reset_run, step_run, write_obs) shared by its
 highway-env env, its vector env and its fused rollout. Each scenario is one folder (e.g. envs/scenarios/cut_out/:
-the spec in its __init__, kernel.py, env.py; lead braking's holds its braking-profile family too) imported below;
-the cut-in is still a kernel module here (cut_in.py), its env in envs/ and an entry in SCENARIOS. Adding a scenario as a folder: the folder (spec, kernel, env: a small subclass of
+the spec in its __init__, kernel.py, env.py; lead braking's holds its braking-profile family too) imported below. Adding a scenario as a folder: the folder (spec, kernel, env: a small subclass of
 envs.scenario_env.ScenarioEnv), one import and one line in SCENARIOS (registered from there with
 kwargs={"scenario": name}: the vector env is envs.vector.ScenarioVectorEnv for every scenario), its tests.
 """
 
 from __future__ import annotations
 
-from envs.scenarios import cut_in_jrc, cut_out, lead_braking
+from envs.scenarios import cut_in, cut_in_jrc, cut_out, lead_braking
 from envs.scenarios.spec import Scenario
 
 SCENARIOS: dict[str, Scenario] = {
-    "cut-in": Scenario(
-        "cut-in", "scenario_risk/CutIn-v0", "envs.scenarios.cut_in",
-        ("ego_speed", "cutin_speed", "lateral_speed", "distance"), ("m/s", "m/s", "m/s", "m"), 0,
-        "a vehicle from the adjacent lane moves in ahead of the ego",
-        "envs.cut_in:CutInEnv", "envs.vector:CutInVectorEnv",
-        param_labels=("initial ego speed", "speed of the cut-in vehicle", "lateral speed of the cut-in vehicle",
-                      "initial gap: cut-in's rear to ego's front"),
-        other_vehicles=("cut-in vehicle",),
-        check_params=((30.0, 20.0, 0.8, 12.0), (25.0, 25.0, 1.0, 30.0)),
-        event_words=("cut-in", "cut-ins"),
-    ),
+    "cut-in": cut_in.SCENARIO,
     "cut-out": cut_out.SCENARIO,
     "lead-braking": lead_braking.SCENARIO,
     "cut-in-jrc": cut_in_jrc.SCENARIO,

@@ -25,7 +25,7 @@ import gymnasium
 import numpy as np
 
 import envs
-from envs.cut_in import run_episodes
+from envs.scenarios.cut_in.env import run_episodes
 from envs.fsm import FSM
 
 

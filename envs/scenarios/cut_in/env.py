@@ -34,9 +34,7 @@ from envs.physics import (
     time_to_collision,
 )
 
-# Parameters drawn when reset() gets none: a broad box over the valid set (ego, cut-in, lateral speed, gap).
-RANDOM_PARAMS_LOW = np.array([10.0, 5.0, 0.2, 2.0])
-RANDOM_PARAMS_HIGH = np.array([40.0, 40.0, 2.0, 60.0])
+from envs.scenarios.cut_in import RANDOM_PARAMS_HIGH, RANDOM_PARAMS_LOW  # noqa: E402, F401 (the spec's; public here)
 
 
 class CutInVehicle(_BoxVehicle):
@@ -178,19 +176,19 @@ def run_episodes(X: np.ndarray, policy=None) -> dict[str, np.ndarray]:
 class CutInScenarioEnv(ScenarioEnv):
     """The cut-in on the family's generic env (`scenario_risk/CutIn-v1`): CutInEnv's vehicles and steps, the R157
     observation layout (envs.scenarios.common.OBS_FIELDS: CutInEnv's seven fields and other_accel, 0 here) and the
-    records of envs.scenarios.cut_in.record_step; outcomes identical to CutInEnv's."""
+    records of envs.scenarios.cut_in.kernel.record_step; outcomes identical to CutInEnv's."""
 
     scenario = "cut-in"
 
     def _make_vehicles(self, s):
-        from envs.scenarios import cut_in as k
+        from envs.scenarios.cut_in import kernel as k
 
         ego = EgoVehicle(self.road, [s[k.X_E], 0.0], s[k.V_E])
         self.cutin_vehicle = CutInVehicle(self.road, [s[k.X_C], s[k.Y_C]], s[k.U_C], s[k.VY])
         return ego, [self.cutin_vehicle]
 
     def _sync_state(self) -> None:
-        from envs.scenarios import cut_in as k
+        from envs.scenarios.cut_in import kernel as k
 
         s, ego, other = self._state, self.vehicle, self.cutin_vehicle
         s[k.X_E], s[k.V_E], s[k.A_E] = ego.position[0], ego.speed, ego.acceleration

@@ -15,7 +15,7 @@ from numba import njit, prange
 
 from envs.scenarios import common
 from envs.scenarios.common import write_perceived
-from envs.cut_in import RANDOM_PARAMS_HIGH as RANDOM_HIGH, RANDOM_PARAMS_LOW as RANDOM_LOW
+from envs.scenarios.cut_in import RANDOM_PARAMS_HIGH as RANDOM_HIGH, RANDOM_PARAMS_LOW as RANDOM_LOW
 from envs.drivers import RULE_LANE_ENTRY, decide, initial_reaction
 from envs.observation import OBS_DIM, write_observation
 from envs.params import PARAM_NAMES, PARAM_UNITS, is_valid, validate
@@ -33,7 +33,7 @@ from envs.physics import (
     time_to_collision,
 )
 
-NAME = "cut-in"
+from envs.scenarios.cut_in import NAME  # noqa: E402 (the spec: one place)
 DRIVER_RULE = RULE_LANE_ENTRY
 UNITS: tuple[str, ...] = tuple(PARAM_UNITS[name] for name in PARAM_NAMES)
 
