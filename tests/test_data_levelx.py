@@ -88,7 +88,7 @@ def test_exid_extraction_prints_nothing_on_stdout(both, tmp_path, capsys):
 
 
 DATA = Path(__file__).resolve().parents[1] / "scenario_risk" / "data"
-RULES = ("cut_in_rule", "scenarios/lead_braking/rule", "scenarios/cut_out/rule")  # paths under scenario_risk/data
+RULES = ("scenarios/cut_in/rule", "scenarios/lead_braking/rule", "scenarios/cut_out/rule")  # paths under scenario_risk/data
 
 
 def _dotted(module: str) -> str:

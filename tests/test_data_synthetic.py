@@ -14,7 +14,7 @@ from envs.params import PARAM_NAMES, is_valid
 from scenario_risk.cli import main
 from scenario_risk.data import SyntheticWorld, bundled
 from scenario_risk.data.bundled_set import BUNDLED_CSV, BUNDLED_META, BUNDLED_N, BUNDLED_SEED
-from scenario_risk.data.synthetic import from_latent, to_latent
+from scenario_risk.data.scenarios.cut_in.world import from_latent, to_latent
 from scenario_risk.data.two_piece import TwoPiece
 
 WORLD = SyntheticWorld()

@@ -14,7 +14,7 @@ from __future__ import annotations
 
 from scenario_risk.data.bundled_set import bundled, synthetic_table, tno
 from scenario_risk.data.loading import OutsideValidSetWarning, load, parameters
-from scenario_risk.data.synthetic import SyntheticWorld
+from scenario_risk.data.scenarios.cut_in.world import SyntheticWorld
 from scenario_risk.data.worlds import world
 from scenario_risk.data.writing import write_table
 

@@ -6,7 +6,7 @@
     table = extract("highD/data", scenario="lead-braking-k8")    # lead braking with 8 profile coefficients
 
 Each rule is one module with `NEEDS` (the optional Tracks fields it reads) and a function Tracks -> table:
-cut_in_rule, scenarios.lead_braking.rule, scenarios.cut_out.rule (docs/data.md states them); lead-braking-k4, -k8, -k16 are the
+scenarios.cut_in.rule, scenarios.lead_braking.rule, scenarios.cut_out.rule (docs/data.md states them); lead-braking-k4, -k8, -k16 are the
 lead-braking rule with K coefficients fitted to each event's braking profile (profile_fit).
 """
 

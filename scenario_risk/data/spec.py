@@ -7,8 +7,7 @@
     data.is_default                        # the cut-in: the default scenario of every command
 
 A scenario with data is one ScenarioData line in SCENARIO_DATA (explicit imports of its world and rule modules;
-the cut-out's and lead braking's are their folders' `DATA`, scenario_risk/data/scenarios/<name>/, with their
-rules and worlds beside them);
+each is its folder's `DATA`, scenario_risk/data/scenarios/<name>/, with its rule and world beside it);
 the code below passes the object down instead of looking its name up in one table per concern. The types are in
 scenario_risk.data.scenario_data (and importable from here).
 """
@@ -18,30 +17,13 @@ from __future__ import annotations
 from collections.abc import Mapping
 
 from envs.scenarios import DEFAULT_SCENARIO, SCENARIOS, Scenario, get_scenario
-from scenario_risk.data import cut_in_rule, synthetic
-from scenario_risk.data.bundle_files import BundleFiles
 from scenario_risk.data.scenario_data import Rule, ScenarioData
-from scenario_risk.data.scenarios import cut_out, lead_braking
-
-
-# The cut-in's valid set of scenario.md, per column: (strictly positive?, text of the rule); the other scenarios'
-# come from their kernels (STRICTLY_POSITIVE, SIGNED).
-CUT_IN_RULES: dict[str, tuple[bool, str]] = {
-    "ego_speed": (True, "> 0"),
-    "cutin_speed": (False, ">= 0"),
-    "lateral_speed": (True, "> 0"),
-    "distance": (True, "> 0"),
-}
-CUT_IN_MODEL = ("scenario_risk.data.SyntheticWorld() (scenario_risk/data/synthetic.py): cars + trucks, chains of "
-                "two-piece Student-t laws on log ego speed, log speed ratio, log lateral speed, log time headway")
+from scenario_risk.data.scenarios import cut_in, cut_out, lead_braking
+from scenario_risk.data.scenarios.cut_in import CUT_IN_MODEL, CUT_IN_RULES  # noqa: F401 (importable from here)
 
 
 SCENARIO_DATA: dict[str, ScenarioData] = {d.name: d for d in (
-    ScenarioData(SCENARIOS["cut-in"], synthetic.SyntheticWorld,
-                 BundleFiles("cut-in", "cutins.csv", "cutins.json", 2916, 2916),  # as many as the study took from highD
-                 Rule(cut_in_rule.NEEDS, cut_in_rule.extract_cut_ins),
-                 column_rules=CUT_IN_RULES, optional_columns=("lateral_speed",), world_model=CUT_IN_MODEL,
-                 world_expr="SyntheticWorld()", fixed_lateral_speed=True, real_data=("tno",), paper_data=True),
+    cut_in.DATA,
     cut_out.DATA,
     lead_braking.DATA,
     ScenarioData(SCENARIOS["cut-in-jrc"]),  # simulator only: no world, data or rule

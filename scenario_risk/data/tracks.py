@@ -1,7 +1,7 @@
 """One recording's tracks as the extraction rules read them, whatever data set they come from.
 
 A reader (scenario_risk.data.levelx) turns a highD or exiD recording into a `Tracks`: per-row arrays, rows sorted
-by vehicle, then frame. The rules (cut_in_rule, scenarios/lead_braking/rule, scenarios/cut_out/rule) read nothing else, so a rule is
+by vehicle, then frame. The rules (scenarios/<name>/rule) read nothing else, so a rule is
 the same for every data set; what differs between the data sets (image axes and lane markings in highD, curved
 roads, lanelets and per-lane offsets in exiD) is settled by the reader.
 """

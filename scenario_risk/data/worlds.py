@@ -6,7 +6,7 @@
     w.true_risk("rss"), w.true_probability_of("rss"), w.true_std_error_of("rss")
     w.true_probability, w.true_std_error     # the FSM's (floats); callable: w.true_probability("rss")
 
-"cut-in" is `SyntheticWorld()` (scenario_risk/data/synthetic.py), unchanged; the others are ExposureWorld
+"cut-in" is `SyntheticWorld()` (scenario_risk/data/scenarios/cut_in/world.py), unchanged; the others are ExposureWorld
 instances (scenarios/lead_braking/world.py and profile_world.py, scenarios/cut_out/world.py). Which scenario has which
 world: its ScenarioData (scenario_risk/data/spec.py). What they store: world_facts.py.
 """

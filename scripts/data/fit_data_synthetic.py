@@ -14,7 +14,7 @@ import pandas as pd
 from scipy.optimize import minimize
 from scipy.special import logsumexp
 
-from scenario_risk.data.synthetic import TRUCK, TRUCK_WEIGHT, Z_REF
+from scenario_risk.data.scenarios.cut_in.world import TRUCK, TRUCK_WEIGHT, Z_REF
 from scenario_risk.data.two_piece import TwoPiece
 
 DF = {"z": (3.0, math.inf), "w": (4.0, 8.0), "s": (5.0, math.inf)}
