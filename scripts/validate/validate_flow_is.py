@@ -1,17 +1,20 @@
 """The flow as importance density against the KDE (#25): adaptive importance sampling to +-R on the Gaussian corner
-z_1 > t, z_2 > t in d dimensions (scenario_risk.validation.analytic, exact P), Adaptive(proposal="kde") against
-Adaptive(proposal="flow"), the same seeds for both.
+z_1 > t, z_2 > t in d dimensions (scenario_risk.validation.analytic, exact P), and on a built-in scenario
+(--scenario, e.g. lead-braking-k16) under its world's exact density (scenario_risk.data.world) against the world's
+stored true P for --driver, Adaptive(proposal="kde") against Adaptive(proposal="flow"), the same seeds for both.
 
-Per (d, proposal): coverage of the exact P by the 95 % interval, mean / truth and its z-score, the spread (standard
+Per (problem, d, P, proposal): coverage of the true P by the 95 % interval, mean / truth and its z-score, the spread (standard
 deviation of the estimates over their median reported standard error, asked to be <= 1.25; and the ratio of the 90th
 to the 10th percentile of P_hat / P), flagged share, median simulations, median final-stage runs, and crude MC's runs
 for the same target, (1 - P) / (P (R / 1.96)^2), over the median simulations. Every run is appended to --csv as it
 ends (a rerun with the same --csv skips the runs already there), seed-major, so that an interrupted run leaves every
 row with about the same seeds.
 
-    python scripts/validate/validate_flow_is.py --seeds 50 --first-seed 20000 --csv runs.csv   # the docs' table
+    python scripts/validate/validate_flow_is.py --seeds 50 --first-seed 20000 --csv runs.csv   # corner, P = 1e-4
+    python scripts/validate/validate_flow_is.py --corners 4:1e-3 20:1e-4 --scenario lead-braking-k16 --csv runs.csv
     python scripts/validate/validate_flow_is.py --seeds 2 --first-seed 0 --dims 4 20          # cost of one run
-    python scripts/validate/validate_flow_is.py --summarise runs.csv                           # the table again
+    python scripts/validate/validate_flow_is.py --summarise docs/benchmarks/validate_flow_is_runs.csv
+        # docs/flow-importance.md's table (its commands: docs/benchmarks/validate_flow_is.txt)
 """
 
 from __future__ import annotations
@@ -27,24 +30,49 @@ import numpy as np
 import pandas as pd
 
 from scenario_risk.assessor import Adaptive, Assessor, RiskWarning
+from scenario_risk.data import world
 from scenario_risk.options import PROPOSALS
 from scenario_risk.sampling import Z95
 from scenario_risk.validation.analytic import Problem, crude_runs_for, gaussian_exposure
 
-KEY = ["d", "proposal", "P", "seed"]
+KEY = ["problem", "d", "proposal", "P", "seed"]
+SCENARIOS = ("lead-braking", "lead-braking-k4", "lead-braking-k8", "lead-braking-k16")
 
 
-def run_one(d: int, proposal: str, p: float, seed: int, rel_error: float, max_simulations: int | None = None) -> dict:
-    """One estimate of the corner's P in d dimensions with the given proposal (at most max_simulations): its row."""
-    problem = Problem("corner", p, gaussian_exposure(d))
+def corner_task(spec: str) -> tuple[str, int, float]:
+    """'D:P' (e.g. '20:1e-4') -> ('corner', D, P)."""
+    d, _, p = spec.partition(":")
+    try:
+        return "corner", int(d), float(p)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"a corner is D:P (e.g. 20:1e-4), got {spec!r}") from None
+
+
+def scenario_task(name: str, driver: str) -> tuple[str, int, float]:
+    """(scenario, d, its world's stored true P for the driver)."""
+    w = world(name)
+    return name, len(w.names), float(w.true_probability_of(driver))
+
+
+def run_one(problem: str, d: int, proposal: str, p: float, seed: int, rel_error: float,
+            max_simulations: int | None = None, driver: str | None = None) -> dict:
+    """One estimate with the given proposal (at most max_simulations): its row. problem 'corner': the Gaussian
+    corner's P in d dimensions; otherwise a scenario, under its world for the driver, whose true P is p."""
     t0 = time.perf_counter()
+    if problem == "corner":
+        corner = Problem("corner", p, gaussian_exposure(d))
+        assessor, density, truth_se = Assessor(simulator=corner), corner.density, 0.0
+    else:
+        # crude_limit=0: importance sampling always (auto would answer the built-in scenario by crude MC)
+        assessor, density = Assessor(scenario=problem, driver=driver, crude_limit=0), world(problem)
+        truth_se = float(density.true_std_error_of(driver))
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", RiskWarning)
-        est = Assessor(simulator=problem).estimate(problem.density, seed=seed, rel_error=rel_error,
-                                                   options=Adaptive(proposal=proposal),
-                                                   max_simulations=max_simulations)
+        est = assessor.estimate(density, seed=seed, rel_error=rel_error, options=Adaptive(proposal=proposal),
+                                max_simulations=max_simulations)
     lo, hi = est.ci
-    return {"d": d, "proposal": proposal, "P": p, "seed": seed, "estimate": est.probability,
+    return {"problem": problem, "driver": driver or "", "d": d, "proposal": proposal, "P": p, "P_std_error": truth_se,
+            "seed": seed, "estimate": est.probability,
             "std_error": est.std_error, "ci_low": lo, "ci_high": hi, "covered": bool(lo <= p <= hi),
             "reliable": est.reliable, "pareto_k": est.pareto_k, "collisions_is": est.collisions_is,
             "n_simulations": est.n_simulations, "n_final": est.n_final, "rel_half_width": est.rel_half_width,
@@ -52,15 +80,27 @@ def run_one(d: int, proposal: str, p: float, seed: int, rel_error: float, max_si
             "seconds": time.perf_counter() - t0}
 
 
+def read_runs(path: str) -> pd.DataFrame:
+    """A --csv file's runs; rows written before the scenario mode (no 'problem' column) are the corner's."""
+    runs = pd.read_csv(path)
+    if "problem" not in runs:
+        runs.insert(0, "problem", "corner")
+    return runs
+
+
 def summarise(runs: pd.DataFrame) -> pd.DataFrame:
-    """One row per (d, proposal, P): see the module docstring."""
+    """One row per (problem, d, proposal, P): see the module docstring."""
     rows = []
-    for (d, proposal, p), g in runs.groupby(["d", "proposal", "P"], sort=True):
+    # the corner's rows first, then the scenarios', each by d, the larger P first
+    runs = runs.assign(order=runs["problem"].ne("corner"), minus_p=-runs["P"])
+    for (_, d, problem, _, proposal), g in runs.groupby(["order", "d", "problem", "minus_p", "proposal"], sort=True):
+        p = g["P"].iloc[0]
         ratio = g["estimate"] / p
         sem = g["estimate"].std(ddof=1) / math.sqrt(len(g))
         sims = g["n_simulations"].median()
         target = g["target"].iloc[0]
         rows.append({
+            "problem": problem if problem == "corner" else f"{problem} ({g['driver'].iloc[0]})",
             "d": d, "proposal": proposal, "P": p, "seeds": len(g), "cap": g["max_simulations"].iloc[0],
             "coverage %": 100 * g["covered"].mean(),
             "mean/truth": ratio.mean(),
@@ -88,7 +128,9 @@ def markdown(table: pd.DataFrame) -> str:
         for c in table.columns:
             v = r[c]
             if c == "P":
-                cells.append(f"{v:.0e}")
+                cells.append(f"{v:.0e}" if v == float(f"{v:.0e}") else f"{v:.3e}")
+            elif c == "crude MC / ours" and v < 10:
+                cells.append(f"{v:.2f}")  # below 1: crude MC would have needed fewer
             elif isinstance(v, (float, np.floating)):
                 cells.append(f"{v:.2f}" if c in two else f"{v:.1f}" if c in one else f"{v:,.0f}")
             else:
@@ -104,6 +146,12 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--dims", type=int, nargs="+", default=[4, 8, 12, 20], help="dimensions d (default 4 8 12 20)")
     ap.add_argument("--proposal", nargs="+", default=list(PROPOSALS), choices=PROPOSALS)
     ap.add_argument("--p", type=float, default=1e-4, help="the corner's exact P (default 1e-4)")
+    ap.add_argument("--corners", type=corner_task, nargs="*", metavar="D:P",
+                    help="the corners to run, each D:P (e.g. 4:1e-3 20:1e-4), in place of --dims x --p; "
+                         "none (--corners alone): only the scenarios")
+    ap.add_argument("--scenario", nargs="+", default=[], choices=SCENARIOS,
+                    help="built-in scenarios too, each under its world's exact density against its stored true P")
+    ap.add_argument("--driver", default="cc_human", help="the scenarios' driver (default cc_human)")
     ap.add_argument("--rel-error", type=float, default=0.1, help="precision target R (default 0.1)")
     ap.add_argument("--seeds", type=int, default=50)
     ap.add_argument("--first-seed", type=int, default=20_000, help="seeds first-seed .. first-seed + seeds - 1")
@@ -117,25 +165,28 @@ def main(argv: list[str] | None = None) -> int:
     args = ap.parse_args(argv)
     print(f"python scripts/validate/validate_flow_is.py {' '.join(argv if argv is not None else sys.argv[1:])}")
     if args.summarise:
-        runs = pd.concat([pd.read_csv(f) for f in args.summarise], ignore_index=True).drop_duplicates(KEY)
+        runs = pd.concat([read_runs(f) for f in args.summarise], ignore_index=True).drop_duplicates(KEY)
         print(markdown(summarise(runs)))
         return 0
+    tasks = args.corners if args.corners is not None else [("corner", d, args.p) for d in args.dims]
+    tasks = tasks + [scenario_task(name, args.driver) for name in args.scenario]
     done = set()
     if args.csv and os.path.exists(args.csv):
-        done = {tuple(k) for k in pd.read_csv(args.csv)[KEY].itertuples(index=False)}
+        done = {tuple(k) for k in read_runs(args.csv)[KEY].itertuples(index=False)}
     rows = []
     t0 = time.perf_counter()
     for seed in range(args.first_seed, args.first_seed + args.seeds):
         if args.max_minutes is not None and time.perf_counter() - t0 > 60 * args.max_minutes:
             print(f"stopped before seed {seed}: --max-minutes {args.max_minutes}", file=sys.stderr)
             break
-        for d in args.dims:
+        for problem, d, p in tasks:
             for proposal in args.proposal:
-                if (d, proposal, args.p, seed) in done:
+                if (problem, d, proposal, p, seed) in done:
                     continue
-                row = run_one(d, proposal, args.p, seed, args.rel_error, args.max_simulations)
+                row = run_one(problem, d, proposal, p, seed, args.rel_error, args.max_simulations,
+                              driver=None if problem == "corner" else args.driver)
                 rows.append(row)
-                print(f"seed {seed} d={d} {proposal}: P/truth {row['estimate'] / args.p:.3f}, covered "
+                print(f"seed {seed} {problem} d={d} {proposal}: P/truth {row['estimate'] / p:.3f}, covered "
                       f"{row['covered']}, {row['n_simulations']} simulations ({row['n_final']} final), "
                       f"{row['seconds']:.1f} s ({time.perf_counter() - t0:.0f} s in all)", file=sys.stderr,
                       flush=True)
@@ -143,9 +194,11 @@ def main(argv: list[str] | None = None) -> int:
                     pd.DataFrame([row]).to_csv(args.csv, mode="a", header=not os.path.exists(args.csv), index=False)
     runs = pd.DataFrame(rows)
     if args.csv:
-        runs = pd.read_csv(args.csv)
+        runs = read_runs(args.csv)
+        wanted = pd.MultiIndex.from_tuples([(t[0], t[1], t[2]) for t in tasks], names=["problem", "d", "P"])
         runs = runs[runs["seed"].between(args.first_seed, args.first_seed + args.seeds - 1)
-                    & runs["d"].isin(args.dims) & runs["proposal"].isin(args.proposal) & (runs["P"] == args.p)]
+                    & runs["proposal"].isin(args.proposal)
+                    & pd.MultiIndex.from_frame(runs[["problem", "d", "P"]]).isin(wanted)]
     if len(runs):
         print(markdown(summarise(runs)))
     return 0
