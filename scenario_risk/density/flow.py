@@ -5,9 +5,10 @@ The parts: flow_model (the settings, the parameters and the torch math of the de
 flow_training (the members, the batched torch trainer and the early-stopping protocol), flow_numba_trainer with
 flow_kernels (the generated CPU trainer, the default on the CPU), flow_eval (the compiled sampler).
 
-Sampling on the CPU runs the compiled sequential inverse of flow_eval (one conditioner per layer instead of torch's
-d fixed-point passes); `_flow_sample` stays as its oracle (and the path on other devices): the same base draws give
-the same samples to float64 rounding (tests: at most 1e-12 of the largest coordinate, measured <= 5e-16).
+Sampling on the CPU runs a compiled sequential inverse (one conditioner per layer instead of torch's d fixed-point
+passes): flow_eval's generated code up to d = COMPILED_MAX_D, flow_inverse_loops' generic loops above (its compile
+does not grow with d). `_flow_sample` stays as their oracle (and the path on other devices): the same base draws
+give the same samples to float64 rounding (tests: at most 1e-12 of the largest coordinate, measured <= 1e-15).
 """
 
 from __future__ import annotations
@@ -17,7 +18,7 @@ from collections.abc import Sequence
 import numpy as np
 import torch
 
-from scenario_risk.density import flow_eval
+from scenario_risk.density import flow_eval, flow_inverse_loops
 from scenario_risk.density.base import Density, as_generator, check_count, check_query
 from scenario_risk.density.flow_model import _BN_EPS, FlowSettings, _bn_weight, _flat, _flow_log_prob, _flow_sample
 from scenario_risk.density.flow_training import COMPILED_MAX_D, FittedFlow, train_flows
@@ -162,13 +163,16 @@ class NormalizingFlow(Density):
     def sample(self, n: int, rng: np.random.Generator | int | None = None) -> np.ndarray:
         """n draws (n, d): standard-normal base draws from rng pushed through the inverse flow.
 
-        On the CPU up to d = COMPILED_MAX_D the compiled inverse (flow_eval) runs; it equals the torch inverse
-        `_flow_sample` (kept as the tests' oracle, and used above that d and on other devices) to float64 rounding."""
+        On the CPU up to d = COMPILED_MAX_D the generated compiled inverse (flow_eval) runs, above it the
+        dimension-generic compiled loops (flow_inverse_loops: one compile for every shape); both equal the torch
+        inverse `_flow_sample` (kept as the tests' oracle, and the path on other devices) to float64 rounding."""
         self._check_fitted()
         n = check_count(n)
         z = as_generator(rng).standard_normal((n, self.d_))
-        if self.running_.device.type == "cpu" and self.d_ <= COMPILED_MAX_D:
-            return flow_eval.sample_from_base(self._eval_state(), z)
+        if self.running_.device.type == "cpu":
+            if self.d_ <= COMPILED_MAX_D:
+                return flow_eval.sample_from_base(self._eval_state(), z)
+            return flow_inverse_loops.sample_from_base(self._loops_state(), z)
         return self._sample_torch(z)
 
     def _sample_torch(self, z: np.ndarray) -> np.ndarray:
@@ -180,6 +184,21 @@ class NormalizingFlow(Density):
                 zt = torch.as_tensor(z[None, s : s + _EVAL_CHUNK], dtype=torch.float64, device=self.running_.device)
                 out[s : s + _EVAL_CHUNK] = _flow_sample(self.params_, self.running_, zt)[0].cpu().numpy()
         return out
+
+    def _loops_state(self) -> tuple:
+        """flow_inverse_loops' arguments for the fitted parameters (built once per fit, kept with them)."""
+        cached = self.__dict__.get("_loops_cache")
+        if cached is not None and cached[0] is self.params_:
+            return cached[1]
+        with torch.no_grad():
+            layers = [{k: v[0].cpu().numpy() for k, v in p.items()} for p in self.params_]
+            bn_w = torch.cat([_bn_weight(p).reshape(1, -1) for p in self.params_]).cpu().numpy()
+            mean, var = self.running_[0, :, 0, 0], self.running_[0, :, 1, 0]  # (L, d) each
+            sd = torch.sqrt(var + _BN_EPS).cpu().numpy()
+            mean = mean.cpu().numpy()
+        state = flow_inverse_loops.inverse_state(layers, bn_w, sd, mean, np.asarray(self.degrees_))
+        self._loops_cache = (self.params_, state)
+        return state
 
     def _eval_state(self) -> tuple:
         """The compiled kernels' arguments for the fitted parameters (built once per fit, kept with them)."""
