@@ -289,9 +289,9 @@ def test_kernel_compilation_is_announced_once(tmp_path) -> None:
     assert "compiling" not in second.stderr
 
 
-def test_above_the_compiled_dimension_auto_is_the_torch_trainer_and_sampler() -> None:
-    # the oracle: trainer="torch" itself; same data and seed give the same model bit for bit, and the samples
-    # are the torch inverse's at the same base draws
+def test_above_the_compiled_dimension_auto_is_the_torch_trainer() -> None:
+    # the oracle: trainer="torch" itself; same data and seed give the same model bit for bit; the samples (the
+    # loop inverse, flow_inverse_loops) are the torch inverse's at the same base draws to float64 rounding
     d = T.COMPILED_MAX_D + 1
     X = np.random.default_rng(0).normal(size=(60, d))
     settings = FlowSettings(n_init=1, max_iter=15, patience=5)
@@ -301,4 +301,5 @@ def test_above_the_compiled_dimension_auto_is_the_torch_trainer_and_sampler() ->
         for key in a:
             assert torch.equal(a[key], b[key]), key
     z = np.random.default_rng(5).standard_normal((7, d))
-    np.testing.assert_array_equal(auto.sample(7, 5), auto._sample_torch(z))
+    ref = auto._sample_torch(z)
+    assert np.abs(auto.sample(7, 5) - ref).max() <= 1e-12 * np.abs(ref).max()
