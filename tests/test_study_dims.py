@@ -36,7 +36,7 @@ def test_smoke_table_has_every_unit_and_answer(reference):
     assert table.groupby(["d", "n"]).ngroups == len(SMOKE.cells)
     dens = table[table["estimator"].isin(("kde", "nf"))]
     assert np.isfinite(dens[["loglik_test", "loglik_front", "probability"]].to_numpy()).all()
-    assert (table["scenario"].map({"lead-braking": 4, "lead-braking-k4": 8}) == table["d"]).all()
+    assert (table["scenario"].map({"lead-braking": 4, "lead-braking-k8": 12}) == table["d"]).all()
 
 
 def test_truth_computed_independently(reference):
@@ -166,7 +166,7 @@ def test_command_end_to_end(tmp_path, capsys):
     from scenario_risk.cli import main
 
     out = tmp_path / "cli"
-    argv = ["study", "--preset", "dims-smoke", "--sizes", "60", "--dims", "4,8", "--out", str(out), "--quiet",
+    argv = ["study", "--preset", "dims-smoke", "--sizes", "60", "--dims", "4,12", "--out", str(out), "--quiet",
             "--workers", "1"]
     assert main(argv) == 0
     for name in ("report.md", "results.parquet", "summary.parquet", "study.json", "fig_dims_loglik.png",

@@ -185,11 +185,12 @@ DIMS_PRESETS: dict[str, DimsPreset] = {
     # runs at d = 4 only and the dearest cells get 5 repetitions instead of 6: measured units (d = 8, n = 3000:
     # 77 s of flow fit; d = 4, n = 10 000: 50 s; d = 20, n = 1000: 29 s of fit and 23 s of risk; at load 4-5) put
     # the d = 8 .. 20 cells at n = 10 000 past the hour the run had on two cores shared with other work
-    # (docs/study-dims.md).
+    # (docs/study.md, "Across dimensions").
     "dims": DimsPreset(name="dims", repetitions=6, skip=((8, 10_000), (12, 10_000), (20, 10_000)),
                        fewer=(((4, 10_000), 5), ((12, 3000), 5), ((20, 3000), 5))),
-    # Seconds, for tests: two dimensions, two small sizes, a flow of a few iterations.
-    "dims-smoke": DimsPreset(name="dims-smoke", dims=(4, 8), sizes=(60, 120), repetitions=2, n_test=300,
+    # Seconds, for tests: two dimensions, two small sizes, a flow of a few iterations; d = 4 and 12, not 8: the
+    # compiled flow trainer at d = 8 takes 10-27 min to compile on a fresh machine (flow_training.COMPILED_MAX_D).
+    "dims-smoke": DimsPreset(name="dims-smoke", dims=(4, 12), sizes=(60, 120), repetitions=2, n_test=300,
                              rel_error=0.5, max_simulations=50_000,
                              flow=(("n_init", 1), ("max_iter", 20), ("patience", 5))),
 }
