@@ -39,7 +39,8 @@ __all__ = ["FittedFlow", "train_flows", "COMPILED_MAX_D"]
 
 COMPILED_MAX_D = 8
 """Largest d for which trainer="auto" (and the CPU sampler, flow.NormalizingFlow.sample) uses the generated,
-compiled kernels; above it the torch trainer (and the torch inverse) run. Why: the generated code is straight-line
+compiled kernels; above it the torch trainer runs, and the sampler the dimension-generic compiled loops
+(flow_inverse_loops). Why: the generated code is straight-line
 MADE code, whose size grows as d^2 and LLVM's compile time faster (measured on this 2-core machine under load: about
 a minute at d = 4, 27 min at d = 8, 95 min at d = 12, unfinished after 80 min at d = 20; once per machine and
 shape). Cached, the compiled trainer fits 3.4-20 x faster than torch's (d = 4, 8, 12; n = 1000, 3000)."""
