@@ -65,7 +65,6 @@ def fit_flows(
     max_members, device) gives the same models.
     """
     settings = FlowSettings() if settings is None else settings
-    settings = FlowSettings() if settings is None else settings
     fitted = train_flows(datasets, seeds, settings=settings, device=device, max_members=max_members, trainer=trainer,
                          progress=progress)
     return [NormalizingFlow._from_state(settings, f) for f in fitted]
