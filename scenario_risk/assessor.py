@@ -24,7 +24,9 @@ Methods (the math is in `scenario_risk.sampling`, the importance densities in `s
   the same centres, whose tails fall as a power along every axis, so that p / q stays bounded where p restricted
   to the failure set has power-law tails that a Gaussian KDE cuts off. With Adaptive(proposal="flow") a
   normalizing flow fitted on the same collisions takes the final density's KDE share (`importance.flow_proposal`;
-  the adaptation stages keep the KDE). The rest of the budget is one final
+  the adaptation stages keep the KDE); with Adaptive(proposal="gaussian") a Gaussian whose covariance is shrunk
+  toward the exposure's takes the KDE's share on every stage (`importance.gaussian_proposal`; for many
+  parameters). The rest of the budget is one final
   importance-sampling stage; only that stage enters the estimate (an unbiased one, as its q is fixed before its
   draws). Diagnostics (collisions, Pareto k-hat of the weighted outcomes) decide whether the interval is marked
   reliable.
@@ -52,8 +54,9 @@ import pandas as pd
 from scenario_risk import sampling
 from scenario_risk.bootstrap import Refit, bootstrap_probabilities, refitter
 from scenario_risk.empirical import Empirical, disagreement
-from scenario_risk.importance import (defensive_mixture, default_importance_density, flow_proposal,
-                                      log_deterministic_mixture)
+from scenario_risk.importance import (GAUSSIAN_MIN_ESS_SHARE, defensive_mixture, default_importance_density,
+                                     effective_size, flow_proposal, gaussian_proposal,
+                                     log_deterministic_mixture)
 from scenario_risk.options import SCENARIO_ADAPTIVE, Adaptive, ImportanceSampling, check_count
 from scenario_risk.planning import (AUTO_REL_ERROR, DEFAULT_MAX_SIMULATIONS, FAST_CRUDE_LIMIT, FIRST_FINAL_RUNS,
                                     MAX_EXTENSIONS, MIN_COLLISIONS, PILOT_GROWTH, PILOT_SHARE, PLAN_MARGIN,
@@ -474,12 +477,14 @@ class Assessor:
         used = 0
         for k in range(options.max_stages + 1):
             collided = out_all["collision"].to_numpy()
-            final = int(collided.sum()) >= budget.n_critical or k == options.max_stages
+            final = (int(collided.sum()) >= budget.n_critical and _shaped_enough(collided, X_all, log_p_all,
+                                                                                 proposals, budget.n_critical,
+                                                                                 options)) or k == options.max_stages
             chosen = _critical_runs(collided, out_all["min_ttc"], X_all, log_p_all, proposals, budget.n_critical,
                                     options.final_factor, final, rng)
             q = defensive_mixture(density, X_all[chosen], options, self.importance_density,
                                   built_in=self.scenario is not None, final=final,
-                                  main=_flow_fitter(rng) if final and options.proposal == "flow" else None)
+                                  main=_main_fitter(options, final, rng), reference=first.X)
             stages[-1]["critical_collisions"] = int(collided[chosen].sum())
             if final:
                 break
@@ -549,11 +554,28 @@ class Assessor:
         return planned_final_runs(pilot, n_pilot, req.target, n_final, req.cap - sum(len(r) for r in runs))
 
 
-def _flow_fitter(rng: np.random.Generator) -> Callable[[np.ndarray], Density]:
-    """Fits the flow proposal of the final importance density (`importance.flow_proposal`), its seed drawn from
-    rng: the same estimate seed gives the same flow."""
-    seed = int(rng.integers(2**31 - 1))
-    return lambda X: flow_proposal(X, seed)
+def _main_fitter(options: Adaptive, final: bool, rng: np.random.Generator) -> Callable | None:
+    """What fits the main component of a stage's importance density in place of the KDE (None: the KDE):
+    proposal "flow": the flow of the final density (`importance.flow_proposal`), its seed drawn from rng (the same
+    estimate seed gives the same flow); "gaussian": the shrunk Gaussian of every stage (`gaussian_proposal`)."""
+    if options.proposal == "flow" and final:
+        seed = int(rng.integers(2**31 - 1))
+        return lambda X, reference=None: flow_proposal(X, seed)
+    if options.proposal == "gaussian":
+        return gaussian_proposal
+    return None
+
+
+def _shaped_enough(collided: np.ndarray, X_all: np.ndarray, log_p_all: np.ndarray,
+                   proposals: list[tuple[Density, float, int]], n_critical: int, options: Adaptive) -> bool:
+    """Whether the collisions found so far may shape the final density: always, but for proposal "gaussian",
+    whose stages go on until the collisions' weights p / q_mix have an effective sample size of at least
+    GAUSSIAN_MIN_ESS_SHARE * n_critical."""
+    if options.proposal != "gaussian":
+        return True
+    idx = np.flatnonzero(collided)
+    log_w = log_p_all[idx] - log_deterministic_mixture(proposals, X_all[idx])
+    return effective_size(log_w) >= GAUSSIAN_MIN_ESS_SHARE * n_critical
 
 
 def _critical_runs(collided: np.ndarray, min_ttc, X_all: np.ndarray, log_p_all: np.ndarray,

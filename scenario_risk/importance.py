@@ -14,6 +14,12 @@ own share a_k (a_k - a_t in the final density); the tail kernels, the wide KDE (
 p keep theirs:
 
     q = a_k flow + a_w KDE(wider bandwidth) + a_p p
+
+With Adaptive(proposal="gaussian") a Gaussian (`gaussian_proposal`: the critical runs' mean and covariance, the
+covariance shrunk toward the exposure's) takes the KDE's whole share a_k on every stage (no tail kernels), and the
+stages go on until the collisions' weights have an effective sample size of GAUSSIAN_MIN_ESS_SHARE * n_critical: in
+many dimensions a KDE or a flow on a few hundred runs is too narrow along the directions the failure set leaves
+free, and p / q explodes there (docs/flow-importance.md).
 """
 
 from __future__ import annotations
@@ -235,6 +241,65 @@ def flow_proposal(X: np.ndarray, seed: int) -> Density:
     return NormalizingFlow(seed=seed, **FLOW_PROPOSAL_SETTINGS).fit(X)
 
 
+class Gaussian:
+    """The multivariate normal density N(mean, cov), full covariance: `log_prob`, `sample`."""
+
+    def __init__(self, mean: np.ndarray, cov: np.ndarray):
+        self.mean = np.asarray(mean, dtype=float)
+        d = self.mean.shape[0]
+        cov = np.asarray(cov, dtype=float)
+        if self.mean.ndim != 1 or cov.shape != (d, d):
+            raise ValueError(f"a Gaussian needs a mean (d,) and a covariance (d, d), got {self.mean.shape}, {cov.shape}")
+        try:
+            self.chol = np.linalg.cholesky(cov)
+        except np.linalg.LinAlgError:
+            raise ValueError("the Gaussian's covariance is not positive definite") from None
+        self._log_norm = -float(np.log(np.diag(self.chol)).sum()) - 0.5 * d * math.log(2 * math.pi)
+
+    def log_prob(self, X: np.ndarray) -> np.ndarray:
+        from scipy.linalg import solve_triangular
+
+        Z = solve_triangular(self.chol, (np.asarray(X, dtype=float) - self.mean).T, lower=True)
+        return self._log_norm - 0.5 * np.einsum("ij,ij->j", Z, Z)
+
+    def sample(self, n: int, rng) -> np.ndarray:
+        return self.mean + as_rng(rng).standard_normal((n, self.mean.shape[0])) @ self.chol.T
+
+
+# Adaptive(proposal="gaussian"): the mean and covariance of the critical runs, the covariance shrunk toward the
+# exposure density's by this share (its draws: the crude stage's). Fitted on a few hundred runs in many dimensions,
+# a sample covariance is too narrow along some directions the failure set leaves free (its eigenvalues spread), and
+# p / q explodes there; the shrinkage keeps every direction at least GAUSSIAN_SHRINK of the exposure's variance.
+# Chosen on design seeds 0-2 of the d = 20 corner (0.3 and 0.5 alike; shrinking toward the runs' own diagonal
+# instead: 2-8 x the runs; docs/flow-importance.md).
+GAUSSIAN_SHRINK = 0.3
+# ... and the stages go on (to Adaptive.max_stages) until the collisions' importance weights have an effective
+# sample size of at least this share of n_critical: a Gaussian fitted on collisions of a few effective draws is
+# the previous stage's shape, not p restricted to the failure set.
+GAUSSIAN_MIN_ESS_SHARE = 0.25
+
+
+def gaussian_proposal(X: np.ndarray, reference: np.ndarray | None, shrink: float = GAUSSIAN_SHRINK) -> Gaussian:
+    """A Gaussian on the critical runs X (n, d): their mean, and their covariance shrunk toward the covariance of
+    the exposure's draws `reference` (m, d) by `shrink` (no shrinkage without reference)."""
+    X = np.asarray(X, dtype=float)
+    cov = np.cov(X, rowvar=False).reshape(X.shape[1], X.shape[1])
+    if reference is not None and shrink > 0:
+        R = np.asarray(reference, dtype=float)
+        R = R[np.all(np.isfinite(R), axis=1)]
+        cov = (1 - shrink) * cov + shrink * np.cov(R, rowvar=False).reshape(cov.shape)
+    return Gaussian(X.mean(axis=0), cov)
+
+
+def effective_size(log_w: np.ndarray) -> float:
+    """Kish's effective sample size (sum w)^2 / sum w^2 of the weights exp(log_w); 0 for none."""
+    log_w = np.asarray(log_w, dtype=float)
+    if log_w.size == 0 or not np.any(np.isfinite(log_w)):
+        return 0.0
+    w = np.exp(log_w - np.max(log_w))
+    return float(w.sum() ** 2 / (w**2).sum())
+
+
 def flow_fits(n: int, d: int) -> bool:
     """Whether n critical runs in d dimensions are enough for a flow proposal (FLOW_MIN_POINTS, FLOW_POINTS_PER_DIM)."""
     return n >= max(FLOW_MIN_POINTS, FLOW_POINTS_PER_DIM * d)
@@ -242,21 +307,28 @@ def flow_fits(n: int, d: int) -> bool:
 
 def defensive_mixture(density: Density, critical: np.ndarray, options: Adaptive, fit: Callable[..., Density],
                       built_in: bool, final: bool = False,
-                      main: Callable[[np.ndarray], Density] | None = None) -> Density:
+                      main: Callable[[np.ndarray, np.ndarray | None], Density] | None = None,
+                      reference: np.ndarray | None = None) -> Density:
     """The importance density on the critical runs (n, d): its kernel components (fitted with `fit`, the
     Assessor's importance_density), in edge coordinates where options and a built-in scenario (built_in) allow,
     and the exposure density p with options.p_share. final: the last stage's density (with the tail kernels).
-    main: fits the density that takes the KDE's own share on the same runs (options.proposal="flow": a
-    `flow_proposal`; None: the KDE; the KDE keeps it where `flow_fits` says the runs are too few)."""
+    main: main(runs, reference) fits the density that takes the KDE's own share on the same runs
+    (options.proposal="flow": a `flow_proposal`; "gaussian": a `gaussian_proposal`; None: the KDE; the KDE keeps it
+    where `flow_fits` says the runs are too few); reference: draws of p (the crude stage's) it may use, passed in
+    the coordinates the runs are fitted in."""
     if main is not None and not flow_fits(*critical.shape):
         main = None
     edge = edge_coordinates(critical) if built_in and options.edge_coordinates != "none" else None
     if edge is not None and options.edge_coordinates == "all":
-        parts, shares = kernel_parts(edge.to_edge(critical), options, fit, final, main=main)
+        if reference is not None:
+            R = np.asarray(reference, dtype=float)
+            with np.errstate(divide="ignore", invalid="ignore"):
+                reference = edge.to_edge(R[np.all(R[:, edge.dims] > 0, axis=1)])
+        parts, shares = kernel_parts(edge.to_edge(critical), options, fit, final, main=main, reference=reference)
         inner = Mixture(parts, shares) if len(parts) > 1 else parts[0]
         components, shares = [EdgeCoordinates(inner, edge.dims, edge.scale)], [sum(shares)]
     else:
-        components, shares = kernel_parts(critical, options, fit, final, tail_edge=edge, main=main)
+        components, shares = kernel_parts(critical, options, fit, final, tail_edge=edge, main=main, reference=reference)
     if options.p_share > 0:
         components.append(density)
         shares.append(options.p_share)
@@ -274,14 +346,17 @@ def edge_coordinates(critical: np.ndarray) -> EdgeCoordinates | None:
 
 def kernel_parts(critical: np.ndarray, options: Adaptive, fit: Callable[..., Density], final: bool,
                  tail_edge: EdgeCoordinates | None = None,
-                 main: Callable[[np.ndarray], Density] | None = None) -> tuple[list, list]:
+                 main: Callable[[np.ndarray, np.ndarray | None], Density] | None = None,
+                 reference: np.ndarray | None = None) -> tuple[list, list]:
     """The kernel components of the importance density on the critical runs and their shares: the KDE (`fit`; or
-    in its place the density `main` fits, the KDE then giving the other components their bandwidth), on the final
-    stage product Student-t kernels (in tail_edge's coordinates if given), the wide KDE."""
+    in its place the density `main` fits, given the exposure's draws `reference`, the KDE then giving the other
+    components their bandwidth), on the final stage product Student-t kernels (in tail_edge's coordinates if
+    given; not beside a Gaussian proposal, which takes the KDE's whole share), the wide KDE."""
     kde = fit(critical)
-    components, shares = [kde if main is None else main(critical)], [options.kde_share]
+    components, shares = [kde if main is None else main(critical, reference)], [options.kde_share]
     h = getattr(kde, "loo_bandwidth_", None)
-    if final and options.tail_share > 0 and h is not None and hasattr(kde, "scale_"):
+    tails = not (main is not None and options.proposal == "gaussian")
+    if final and tails and options.tail_share > 0 and h is not None and hasattr(kde, "scale_"):
         # product Student-t kernels: along every axis their tails fall as a power, so p / q stays bounded
         # where p restricted to the failure set has power-law tails that a Gaussian KDE cuts off
         if tail_edge is not None:

@@ -35,14 +35,15 @@ class ImportanceSampling:
             raise ValueError(f"n_critical ({self.n_critical}) must not exceed n_mc ({self.n_mc})")
 
 
-PROPOSALS = ("kde", "flow")  # Adaptive.proposal: the main component of the importance density
+PROPOSALS = ("kde", "flow", "gaussian")  # Adaptive.proposal: the main component of the importance density
 
 
 @dataclass(frozen=True)
 class Adaptive:
     """Options of the adaptive (staged, defensive) importance sampling: the stages, the mixture shares of the
-    importance density, its kernels, and `proposal` ("kde", or "flow": a normalizing flow fitted on the same
-    collisions takes the final density's KDE share; `scenario-risk assess --proposal flow`)."""
+    importance density, its kernels, and `proposal` ("kde"; "flow": a normalizing flow fitted on the same
+    collisions takes the final density's KDE share; "gaussian": a Gaussian, its covariance shrunk toward the
+    exposure's, takes the KDE's share on every stage; `scenario-risk assess --proposal flow|gaussian`)."""
 
     stage_fraction: float = 0.1  # each adaptation stage draws this fraction of n_is
     max_stages: int = 5  # adaptation stages at most; the final stage keeps the rest (>= half of n_is)
@@ -58,8 +59,10 @@ class Adaptive:
     tail_factor: float = 1.0
     edge_coordinates: str = "none"  # built-in scenarios: kernels in importance.EdgeCoordinates (log-like near 0,
     # linear far out): "tails" (the Student kernels), "all" (every kernel component), "none"
-    proposal: str = "kde"  # the density that takes the KDE's share: "kde", or "flow" (a normalizing flow fitted on
-    # the same critical runs, importance.flow_proposal; the tail and wide kernels and p keep their shares)
+    proposal: str = "kde"  # the density that takes the KDE's share: "kde", "flow" (a normalizing flow fitted on
+    # the same critical runs, importance.flow_proposal; the tail and wide kernels and p keep their shares), or
+    # "gaussian" (importance.gaussian_proposal, every stage, no tail kernels; the stages go on to an effective
+    # sample size of the collisions: importance.GAUSSIAN_MIN_ESS_SHARE)
 
     def __post_init__(self) -> None:
         if not 0 < self.stage_fraction <= 0.5 / max(self.max_stages, 1):

@@ -73,7 +73,7 @@ def _final_mixture(d: int, final: bool, seed: int = 0):
     Z = p.sample(20_000, seed)
     critical = Z[(Z[:, 0] > 1.0) & (Z[:, 1] > 0.5)][:300]
     q = defensive_mixture(p, critical, Adaptive(), default_importance_density, built_in=False, final=final,
-                          main=lambda X: flow_proposal(X, seed=seed))
+                          main=lambda X, reference=None: flow_proposal(X, seed=seed))
     assert isinstance(q, Mixture) and len(flow_components(q)) == 1
     return p, q
 
@@ -120,15 +120,16 @@ def _assess(argv, capsys):
     return rc, out, err
 
 
-def test_assess_takes_the_flow_proposal(capsys):
+@pytest.mark.parametrize("proposal", ["flow", "gaussian"])
+def test_assess_takes_the_proposal(proposal, capsys):
     # the cut-in's own adaptive importance sampling, the flow in the built-in scenario's edge coordinates; the
     # summary names the proposal
     small = ["--density", "kde", "--method", "adaptive", "--n-mc", "2000", "--n-critical", "60", "--n-is", "2000",
              "--bootstrap", "0", "--no-empirical", "--quiet", "--json"]
-    rc, out, err = _assess([*small, "--proposal", "flow"], capsys)
+    rc, out, err = _assess([*small, "--proposal", proposal], capsys)
     assert rc == 0, err
     summary = json.loads(out)
-    assert summary["proposal"] == "flow" and summary["probability"] > 0
+    assert summary["proposal"] == proposal and summary["probability"] > 0
     assert summary["ci_low"] <= summary["probability"] <= summary["ci_high"]
 
 
@@ -186,3 +187,61 @@ def test_the_validation_script_reads_runs_from_before_the_scenario_mode(tmp_path
     out = capsys.readouterr().out
     assert "| corner | 4 | kde | 1e-03 | 2 |" in out
     assert math.isclose(script.summarise(script.read_runs(str(csv)))["mean/truth"].iloc[0], 1.05)
+
+
+# ---------------------------------------------------------------------------------------------------------------
+# Adaptive(proposal="gaussian"): the shrunk Gaussian of every stage
+
+
+def test_the_gaussian_density_is_scipy_s_multivariate_normal():
+    from scipy import stats
+
+    from scenario_risk.importance import Gaussian as FullGaussian
+
+    rng = np.random.default_rng(0)
+    A = rng.standard_normal((5, 5))
+    cov, mean = A @ A.T + 0.5 * np.eye(5), rng.standard_normal(5)
+    g = FullGaussian(mean, cov)
+    X = rng.standard_normal((50, 5)) * 2
+    np.testing.assert_allclose(g.log_prob(X), stats.multivariate_normal(mean, cov).logpdf(X), rtol=1e-12)
+    Y = g.sample(200_000, 1)
+    np.testing.assert_allclose(np.cov(Y.T), cov, atol=0.05 * np.abs(cov).max())
+    with pytest.raises(ValueError, match="positive definite"):
+        FullGaussian(np.zeros(2), np.array([[1.0, 2.0], [2.0, 1.0]]))
+
+
+def test_the_gaussian_proposal_shrinks_toward_the_exposure_s_covariance():
+    from scenario_risk.importance import GAUSSIAN_SHRINK, gaussian_proposal
+
+    rng = np.random.default_rng(1)
+    X, R = rng.standard_normal((40, 3)) * [1.0, 0.2, 3.0], rng.standard_normal((5000, 3)) * [2.0, 2.0, 2.0]
+    q = gaussian_proposal(X, R)
+    expected = (1 - GAUSSIAN_SHRINK) * np.cov(X.T) + GAUSSIAN_SHRINK * np.cov(R.T)
+    np.testing.assert_allclose(q.chol @ q.chol.T, expected, rtol=1e-12)
+    np.testing.assert_allclose(q.mean, X.mean(0), rtol=1e-12)
+    np.testing.assert_allclose(gaussian_proposal(X, None).chol @ gaussian_proposal(X, None).chol.T, np.cov(X.T),
+                               rtol=1e-12)
+
+
+def test_effective_size_is_kish_s():
+    from scenario_risk.importance import effective_size
+
+    assert effective_size(np.zeros(10)) == pytest.approx(10)
+    w = np.array([1.0, 1.0, 2.0, 4.0])
+    assert effective_size(np.log(w)) == pytest.approx(w.sum() ** 2 / (w**2).sum())
+    assert effective_size(np.array([])) == 0.0 and effective_size(np.array([-np.inf, -np.inf])) == 0.0
+
+
+@pytest.mark.parametrize("d, p", [(4, 1e-3), (20, 1e-4)])
+def test_gaussian_proposal_holds_the_exact_probability_with_far_fewer_runs(d, p):
+    # the oracle: the Gaussian corner's closed-form P; crude MC's runs for the same +-10 %: crude_runs_for
+    from scenario_risk.importance import Gaussian as FullGaussian
+    from scenario_risk.validation.analytic import crude_runs_for
+
+    problem = Problem("corner", p, gaussian_exposure(d))
+    est = quiet_estimate(problem, seed=4, rel_error=0.1, options=Adaptive(proposal="gaussian"))
+    assert est.estimator == "importance sampling" and est.target_met and est.reliable
+    assert est.ci[0] <= p <= est.ci[1], (est.probability, est.ci)
+    assert isinstance(est.importance_density.components[0], FullGaussian)
+    # crude MC for a 95 % half-width of 10 %: (1 - P) / (P (0.1 / 1.96)^2) runs
+    assert est.n_simulations < crude_runs_for(p, 0.1 / 1.96) / (10 if d == 4 else 50), est.n_simulations

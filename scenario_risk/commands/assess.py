@@ -14,6 +14,7 @@ from pathlib import Path
 from scenario_risk.commands.common import (add_traceback_option, check_out, load_parameters, load_reduced,
                                             output_folder, positive_speed, whole_number)
 from scenario_risk.errors import InputError
+from scenario_risk.options import PROPOSALS
 
 DENSITIES = ("smoothed", "kde", "nf")
 # smoothed (the default): P of the world from the data, each data point's kernel neighbourhood simulated and
@@ -80,9 +81,11 @@ def register(subparsers) -> None:
     p.add_argument("--wide-kernel", choices=("gaussian", "student"), default=None,
                    help="kde and nf only; adaptive: kernels of the wide defensive component (default gaussian); "
                         "student (t, 3 degrees of freedom) suits exposure densities with power-law tails, not a KDE's")
-    p.add_argument("--proposal", choices=("kde", "flow"), default=None,
-                   help="kde and nf only; adaptive: the final importance density's main component, a KDE (default) "
-                        "or a normalizing flow fitted on the same collisions, inside the same defensive mixture")
+    p.add_argument("--proposal", choices=PROPOSALS, default=None,
+                   help="kde and nf only; adaptive: the importance density's main component, a KDE (default), a "
+                        "normalizing flow fitted on the same collisions (final stage), or a Gaussian with its "
+                        "covariance shrunk toward the exposure's (every stage; for many parameters), inside the same "
+                        "defensive mixture")
     p.add_argument("--n-mc", type=whole_number(1), default=None,
                    help="kde and nf only: crude Monte Carlo runs (default 10000)")
     p.add_argument("--n-critical", type=whole_number(1), default=None,
