@@ -29,6 +29,26 @@ def _is_estimator(obj: Any) -> bool:
     return hasattr(obj, "get_params") and hasattr(obj, "fit") and not isinstance(obj, type)
 
 
+def assess_refit(density: Any, seed: int = 0) -> Refit | Any:
+    """The refit `scenario-risk assess` gives the bootstrap (Assessor.estimate's refit=) for its fitted density:
+    for a KDE an unfitted KDE with the full-data (leave-one-out) bandwidth kept (cheap; a clone of it is fitted on
+    each resample); for a flow, a clone of it with a new seed for each refit (seed + 1, seed + 2, ...), which one
+    estimator's hyper-parameters cannot say, so a function.
+
+    >>> import numpy as np
+    >>> from scenario_risk.density import KDE
+    >>> kde = KDE().fit(np.random.default_rng(0).standard_normal((50, 2)))
+    >>> assess_refit(kde).bandwidth == kde.loo_bandwidth_
+    True
+    """
+    from scenario_risk.density import KDE
+
+    if isinstance(density, KDE):
+        return clone(density).set_params(bandwidth=density.loo_bandwidth_)
+    seeds = iter(range(seed + 1, seed + 1_000_000))
+    return lambda X: clone(density).set_params(seed=next(seeds)).fit(X)
+
+
 def refitter(refit: Refit | Any | None, density: Any) -> Refit:
     """How the bootstrap refits the density on a resample (m, d): a function resample -> fitted density.
 

@@ -52,11 +52,11 @@ def test_default_refit_is_the_densitys_clone_bit_for_bit(data, method):
 @pytest.mark.parametrize("method", ["auto", "adaptive"])
 def test_an_estimator_as_refit_is_cloned_as_assess_did_with_a_lambda(data, method):
     # assess's KDE refits (full-data bandwidth kept): the old lambda against the unfitted estimator it passes now
-    from scenario_risk.commands.assess import _refitter
+    from scenario_risk.bootstrap import assess_refit
 
     kde = KDE().fit(data)
     old = lambda X: clone(kde).set_params(bandwidth=kde.loo_bandwidth_).fit(X)  # noqa: E731
-    template = _refitter("kde", kde, 7)
+    template = assess_refit(kde, 7)
     assert isinstance(template, KDE) and not hasattr(template, "bandwidth_")
     assert template.bandwidth == kde.loo_bandwidth_
     p_old, b_old = _boot(kde, data, old, method)

@@ -135,18 +135,6 @@ def _fitter(kind: str, seed: int, progress: bool = False):
     return lambda X: NormalizingFlow(seed=seed).fit(X, progress=progress)
 
 
-def _refitter(kind: str, density, seed: int):
-    """Assessor.estimate's refit= for the bootstrap: the KDE as an unfitted estimator with the full-data bandwidth
-    kept (cheap; the bootstrap fits a clone of it on each resample); the flow, a clone of it with a new seed for
-    each refit (seed + 1, seed + 2, ...), which one estimator's hyper-parameters cannot say, so a function."""
-    from scenario_risk.density import clone
-
-    if kind == "kde":
-        return clone(density).set_params(bandwidth=density.loo_bandwidth_)
-    seeds = iter(range(seed + 1, seed + 1_000_000))
-    return lambda X: clone(density).set_params(seed=next(seeds)).fit(X)
-
-
 # Options of the density-based answer (--density kde | nf) and their defaults; the smoothed estimator has none.
 DENSITY_OPTIONS = {"method": "auto", "wide_kernel": "gaussian", "proposal": "kde", "n_mc": 10_000,
                    "n_critical": 200, "n_is": 10_000, "bootstrap": None}
@@ -168,6 +156,7 @@ def _density_options(args: argparse.Namespace) -> None:
 
 def run(args: argparse.Namespace) -> int:
     from scenario_risk.assessor import ImportanceSampling, RiskWarning
+    from scenario_risk.bootstrap import assess_refit
 
     t_start = time.perf_counter()
     _density_options(args)
@@ -226,7 +215,7 @@ def run(args: argparse.Namespace) -> int:
                                             proposal=args.proposal),
             rel_error=args.rel_error,
             max_simulations=args.max_simulations, n_bootstrap=n_boot, data=X if n_boot or args.empirical else None,
-            refit=_refitter(args.density, density, args.seed) if n_boot else None, empirical=args.empirical,
+            refit=assess_refit(density, args.seed) if n_boot else None, empirical=args.empirical,
         )
     t_est = time.perf_counter() - t0
 

@@ -24,14 +24,15 @@ from scenario_risk.data import SyntheticWorld
 
 
 def one(world, density: str, seed: int, n_data: int, refits: int) -> dict:
-    from scenario_risk.commands.assess import _fitter, _refitter
+    from scenario_risk.bootstrap import assess_refit
+    from scenario_risk.density import KDE, NormalizingFlow
 
     X = world.sample(n_data, np.random.default_rng([seed, 1]))
-    fitted = _fitter(density, seed)(X)
+    fitted = KDE().fit(X) if density == "kde" else NormalizingFlow(seed=seed).fit(X)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         est = Assessor().estimate(fitted, seed=seed, n_bootstrap=refits, data=X,
-                                  refit=_refitter(density, fitted, seed))
+                                  refit=assess_refit(fitted, seed))
     truth = world.true_probability
     lo, hi = est.total_ci
     return {"estimate": est.probability, "sim_covered": est.ci[0] <= truth <= est.ci[1],

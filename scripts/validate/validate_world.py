@@ -79,7 +79,7 @@ def one_set(source, scenario, exposure, driver, truth, seed, n_data, kde, nf=Non
             dict(base, estimator="empirical", p=sm.empirical.probability, lo=sm.empirical.ci[0],
                  hi=sm.empirical.ci[1], seconds=0.0, simulations=n_data)]
     if kde is not None:
-        from scenario_risk.commands.assess import _refitter
+        from scenario_risk.bootstrap import assess_refit
         from scenario_risk.density import KDE
 
         t0 = time.perf_counter()
@@ -87,12 +87,13 @@ def one_set(source, scenario, exposure, driver, truth, seed, n_data, kde, nf=Non
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")
             est = assessor.estimate(fitted, seed=seed, rel_error=kde, n_bootstrap=20, data=X,
-                                    refit=_refitter("kde", fitted, seed))
+                                    refit=assess_refit(fitted, seed))
         lo, hi = est.widest_ci
         rows.append(dict(base, estimator="kde", p=est.probability, lo=lo, hi=hi,
                          seconds=time.perf_counter() - t0, simulations=est.n_simulations))
     if nf is not None:
-        from scenario_risk.commands.assess import DEFAULT_BOOTSTRAP, _refitter
+        from scenario_risk.bootstrap import assess_refit
+        from scenario_risk.commands.assess import DEFAULT_BOOTSTRAP
         from scenario_risk.density import NormalizingFlow
 
         t0 = time.perf_counter()
@@ -100,7 +101,7 @@ def one_set(source, scenario, exposure, driver, truth, seed, n_data, kde, nf=Non
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")
             est = assessor.estimate(fitted, seed=seed, rel_error=nf, n_bootstrap=DEFAULT_BOOTSTRAP["nf"], data=X,
-                                    refit=_refitter("nf", fitted, seed))
+                                    refit=assess_refit(fitted, seed))
         lo, hi = est.widest_ci
         rows.append(dict(base, estimator="nf", p=est.probability, lo=lo, hi=hi,
                          seconds=time.perf_counter() - t0, simulations=est.n_simulations))
