@@ -3,8 +3,9 @@
 
 The vehicles move themselves on a highway-env road by the scenario's compiled scalar functions (the same ones the
 kernel calls), so this env, the native vector env and the fused rollout agree exactly; after each step the
-scenario's compiled `record_step` writes the outcome records from the vehicles' new state and `write_obs` the
-observation (envs.scenarios.common.OBS_FIELDS). Two straight 3.5 m lanes, 4.3 m x 1.9 m boxes, 10 Hz, 35 s.
+scenario's compiled `record_step` writes the outcome records from the vehicles' new state and `write_obs` (the
+cut-in's `write_r157_obs`) the observation (envs.scenarios.common.OBS_FIELDS). Two straight 3.5 m lanes, 4.3 m x
+1.9 m boxes, 10 Hz, 35 s.
 """
 
 from __future__ import annotations
@@ -44,7 +45,7 @@ class ScenarioObservation(ObservationType):
         env: ScenarioEnv = self.env
         env._sync_state()
         out = np.empty(OBS_DIM)
-        env._kernel.write_obs(out, env._state)
+        env._write_obs(out, env._state)
         return out
 
 
@@ -68,6 +69,8 @@ class ScenarioEnv(FixedStepEnv):
         self._choose_scenario(scenario)
         self._spec = get_scenario(self.scenario)
         self._kernel = self._spec.kernel
+        # the family's layout: the kernel's write_obs, or its write_r157_obs where its own layout is shorter (cut-in)
+        self._write_obs = getattr(self._kernel, "write_r157_obs", self._kernel.write_obs)
         self._state = np.zeros(self._kernel.N_STATE)
         self._ended = (False, False)  # (terminated, truncated) of the latest step
         super().__init__(config, render_mode, **kwargs)

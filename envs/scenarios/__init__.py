@@ -7,7 +7,8 @@ names them.
 
 A scenario's kernel holds its valid set, the initial state, the other vehicles' motion, what the ego perceives and
 the outcome records, as compiled functions on one state row (reset_run, step_run, write_obs) shared by its
-highway-env env, its vector env and its fused rollout. Each scenario is one folder (e.g. envs/scenarios/cut_out/:
+highway-env env, its vector env and its fused rollout (rollout_run); the batch loops over them are made once for
+every kernel by envs.scenarios.common.batch_loops. Each scenario is one folder (e.g. envs/scenarios/cut_out/:
 the spec in its __init__, kernel.py, env.py; lead braking's holds its braking-profile family too) imported below. Adding a scenario as a folder: the folder (spec, kernel, env: a small subclass of
 envs.scenario_env.ScenarioEnv), one import and one line in SCENARIOS (registered from there with
 kwargs={"scenario": name}: the vector env is envs.vector.ScenarioVectorEnv for every scenario), its tests.

@@ -6,6 +6,7 @@ from __future__ import annotations
 import importlib
 from dataclasses import dataclass
 from types import ModuleType
+from typing import Any
 
 import numpy as np
 
@@ -16,7 +17,8 @@ class Scenario:
 
     name: str
     env_id: str
-    module: str  # envs.scenarios.<module>: the compiled scenario
+    module: str  # the compiled scenario: a module path (envs.scenarios.<folder>.kernel), or "module:attribute" for
+    # a kernel object in a module (envs.scenarios.lead_braking.profile:k8, the profile at K = 8)
     param_names: tuple[str, ...]
     units: tuple[str, ...]
     driver_rule: int
@@ -71,9 +73,12 @@ class Scenario:
         return "vehicle struck (" + " or ".join(n.removesuffix(" vehicle") for n in self.other_vehicles) + ")"
 
     @property
-    def kernel(self) -> ModuleType:
-        """The module with validate, is_valid, rollout_batch, and the vector env's state row and reset/step_batch."""
-        return importlib.import_module(self.module)
+    def kernel(self) -> ModuleType | Any:
+        """The module (or, for a "module:attribute" path, the object) with validate, is_valid, rollout_batch, and
+        the vector env's state row and reset/step_batch."""
+        module, _, attribute = self.module.partition(":")
+        kernel = importlib.import_module(module)
+        return getattr(kernel, attribute) if attribute else kernel
 
     def validate(self, X, copy: bool = True) -> np.ndarray:
         """(n, d) float64 parameters, or a ValueError naming the offending parameter."""

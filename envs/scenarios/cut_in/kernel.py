@@ -10,11 +10,13 @@ and its oracle tests/cut_in_kernel_oracle.py).
 
 from __future__ import annotations
 
+import sys
+
 import numpy as np
-from numba import njit, prange
+from numba import njit
 
 from envs.scenarios import common
-from envs.scenarios.common import write_perceived
+from envs.scenarios.common import batch_loops, write_perceived
 from envs.scenarios.cut_in import RANDOM_PARAMS_HIGH as RANDOM_HIGH, RANDOM_PARAMS_LOW as RANDOM_LOW
 from envs.drivers import RULE_LANE_ENTRY, decide, initial_reaction
 from envs.observation import OBS_DIM, write_observation
@@ -43,7 +45,7 @@ N_STATE = 12
 
 
 @njit(cache=True, error_model="numpy")
-def step_run(
+def step_scalars(
     x_e: float, v_e: float, x_c: float, y_c: float, u_c: float, vy: float, accel: float
 ) -> tuple[float, float, float, float, float, bool, float]:
     """Advance one run by dt with ego acceleration `accel` [m/s^2].
@@ -87,11 +89,11 @@ def advance_run(
     x_e: float, v_e: float, x_c: float, y_c: float, u_c: float, vy: float, min_ttc: float, steps: int,
     accel: float, early_termination: bool,
 ) -> tuple[float, float, float, float, float, float, int, bool, float, bool, bool]:
-    """One step of a run with its records: step_run, the running min TTC, the end of the run.
+    """One step of a run with its records: step_scalars, the running min TTC, the end of the run.
 
     Returns (x_e, v_e, a_e, x_c, y_c, min_ttc, steps, collided, impact_speed, terminated, truncated).
     """
-    x_e, v_e, a_e, x_c, y_c, collided, ttc = step_run(x_e, v_e, x_c, y_c, u_c, vy, accel)
+    x_e, v_e, a_e, x_c, y_c, collided, ttc = step_scalars(x_e, v_e, x_c, y_c, u_c, vy, accel)
     steps += 1
     min_ttc = min(min_ttc, ttc)
     impact = v_e - u_c if collided else 0.0
@@ -101,8 +103,9 @@ def advance_run(
 
 
 @njit(cache=True, error_model="numpy")
-def _record_step(state: np.ndarray, accel: float, early_termination: bool) -> tuple[bool, bool]:
-    """Step one run of the state array in place; returns (terminated, truncated)."""
+def step_run(state: np.ndarray, accel: float, early_termination: bool) -> tuple[bool, bool]:
+    """Step one run of the state array in place with ego acceleration accel [m/s^2]; returns (terminated,
+    truncated)."""
     x_e, v_e, a_e, x_c, y_c, min_ttc, steps, collided, impact, terminated, truncated = advance_run(
         state[X_E], state[V_E], state[X_C], state[Y_C], state[U_C], state[VY], state[MIN_TTC], int(state[STEPS]),
         accel, early_termination,
@@ -117,33 +120,10 @@ def _record_step(state: np.ndarray, accel: float, early_termination: bool) -> tu
 
 
 @njit(cache=True, error_model="numpy")
-def reset_batch(state: np.ndarray, params: np.ndarray, mask: np.ndarray, obs: np.ndarray) -> None:
-    """Reset the runs where mask is True and write their observations."""
-    for i in range(state.shape[0]):
-        if mask[i]:
-            reset_run(state[i], params[i])
-            s = state[i]
-            write_observation(obs[i], s[X_E], s[V_E], s[A_E], s[X_C], s[Y_C], s[U_C], s[VY])
-
-
-@njit(cache=True, error_model="numpy")
-def step_batch(
-    state: np.ndarray,
-    actions: np.ndarray,
-    early_termination: bool,
-    obs: np.ndarray,
-    terminated: np.ndarray,
-    truncated: np.ndarray,
-) -> None:
-    """Step every unfinished run with its action (n,) [m/s^2]; finished runs stay frozen (flags False)."""
-    for i in range(state.shape[0]):
-        s = state[i]
-        if s[DONE] != 0.0:
-            terminated[i] = False
-            truncated[i] = False
-            continue
-        terminated[i], truncated[i] = _record_step(s, actions[i], early_termination)
-        write_observation(obs[i], s[X_E], s[V_E], s[A_E], s[X_C], s[Y_C], s[U_C], s[VY])
+def write_obs(out: np.ndarray, state: np.ndarray) -> None:
+    """The vector env's observation (OBS_DIM,) of a state row: envs.observation's seven fields."""
+    s = state
+    write_observation(out, s[X_E], s[V_E], s[A_E], s[X_C], s[Y_C], s[U_C], s[VY])
 
 
 @njit(cache=True, error_model="numpy")
@@ -166,16 +146,14 @@ def rollout_run(params: np.ndarray, driver: int) -> tuple[bool, float, float]:
             return collided, min_ttc, impact
 
 
-@njit(cache=True, parallel=True, error_model="numpy")
-def rollout_batch(params: np.ndarray, driver: int, collided: np.ndarray, min_ttc: np.ndarray,
-                  impact: np.ndarray) -> None:
-    """The fused rollout of a built-in driver over the rows (n, 4) to their ends; writes the (n,) outcomes."""
-    for i in prange(params.shape[0]):
-        collided[i], min_ttc[i], impact[i] = rollout_run(params[i], driver)
+rollout_batch, reset_batch, step_batch = batch_loops(sys.modules[__name__])
+"""rollout_run over the rows (n, 4) in parallel, and the vector env's reset and step of a batch (written once:
+envs.scenarios.common.batch_loops)."""
 
 
-__all__ = ["NAME", "PARAM_NAMES", "UNITS", "OBS_DIM", "N_STATE", "is_valid", "validate", "step_run", "reset_batch",
-           "step_batch", "rollout_batch", "RANDOM_LOW", "RANDOM_HIGH", "R157_OBS_DIM", "write_obs", "record_step"]
+__all__ = ["NAME", "PARAM_NAMES", "UNITS", "OBS_DIM", "N_STATE", "is_valid", "validate", "step_run", "step_scalars",
+           "reset_batch", "step_batch", "rollout_batch", "RANDOM_LOW", "RANDOM_HIGH", "R157_OBS_DIM", "write_obs",
+           "write_r157_obs", "record_step"]
 
 
 # The R157 family's observation layout (envs.scenarios.common.OBS_FIELDS) for scenario_risk/CutIn-v1: the cut-in's
@@ -184,8 +162,9 @@ R157_OBS_DIM = common.OBS_DIM
 
 
 @njit(cache=True, error_model="numpy")
-def write_obs(out: np.ndarray, state: np.ndarray) -> None:
-    """The R157 layout's observation (R157_OBS_DIM,) of a state row; its first seven fields are write_observation's."""
+def write_r157_obs(out: np.ndarray, state: np.ndarray) -> None:
+    """The R157 layout's observation (R157_OBS_DIM,) of a state row (scenario_risk/CutIn-v1's; envs.scenario_env
+    reads write_r157_obs where a kernel has one, else write_obs); its first seven fields are write_obs's."""
     s = state
     write_perceived(out, s[X_E], s[V_E], s[A_E], s[X_C], s[Y_C], s[U_C], current_lateral_speed(s[Y_C], s[VY]), 0.0)
 

@@ -25,8 +25,10 @@ assess it with --data.
 
 from __future__ import annotations
 
+import sys
+
 import numpy as np
-from numba import njit, prange
+from numba import njit
 
 from envs.drivers import RULE_LANE_ENTRY, decide, initial_reaction
 from envs.physics import (
@@ -40,7 +42,7 @@ from envs.physics import (
     outcome_is_settled,
     time_to_collision,
 )
-from envs.scenarios.common import OBS_DIM, valid_rows, validate_params, write_perceived  # noqa: F401 (envs.vector reads it)
+from envs.scenarios.common import OBS_DIM, batch_loops, valid_rows, validate_params, write_perceived  # noqa: F401 (envs.vector reads it)
 
 from envs.scenarios.cut_in_jrc import NAME, PARAM_NAMES, PARAM_UNITS  # noqa: E402 (the spec: one place)
 UNITS = PARAM_UNITS
@@ -201,32 +203,9 @@ def rollout_run(params: np.ndarray, driver: int) -> tuple[bool, float, float]:
             return collided, min_ttc, impact
 
 
-@njit(cache=True, parallel=True, error_model="numpy")
-def rollout_batch(params: np.ndarray, driver: int, collided: np.ndarray, min_ttc: np.ndarray,
-                  impact: np.ndarray) -> None:
-    """rollout_run over the rows (n, 4), in parallel; writes the (n,) outcomes."""
-    for i in prange(params.shape[0]):
-        collided[i], min_ttc[i], impact[i] = rollout_run(params[i], driver)
-
-
-@njit(cache=True, error_model="numpy")
-def reset_batch(state: np.ndarray, params: np.ndarray, mask: np.ndarray, obs: np.ndarray) -> None:
-    for i in range(state.shape[0]):
-        if mask[i]:
-            reset_run(state[i], params[i])
-            write_obs(obs[i], state[i])
-
-
-@njit(cache=True, error_model="numpy")
-def step_batch(state: np.ndarray, actions: np.ndarray, early_termination: bool, obs: np.ndarray,
-               terminated: np.ndarray, truncated: np.ndarray) -> None:
-    for i in range(state.shape[0]):
-        if state[i, DONE] != 0.0:
-            terminated[i] = False
-            truncated[i] = False
-            continue
-        terminated[i], truncated[i] = step_run(state[i], actions[i], early_termination)
-        write_obs(obs[i], state[i])
+rollout_batch, reset_batch, step_batch = batch_loops(sys.modules[__name__])
+"""rollout_run over the rows in parallel, and the vector env's reset and step of a batch (written once:
+envs.scenarios.common.batch_loops)."""
 
 
 __all__ = ["NAME", "PARAM_NAMES", "UNITS", "is_valid", "validate", "rollout_batch", "RANDOM_LOW", "RANDOM_HIGH",

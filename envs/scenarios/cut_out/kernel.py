@@ -11,14 +11,16 @@ lead stops dead there and the ego perceives the stopped lead. The ego may collid
 from __future__ import annotations
 
 import math
+import sys
 
 import numpy as np
-from numba import njit, prange
+from numba import njit
 
 from envs.drivers import RULE_EVENT, decide, initial_reaction
 from envs.physics import DT_S, HORIZON_STEPS, LANE_WIDTH_M, LENGTH_M, WIDTH_M, advance_ego, boxes_overlap
 from envs.scenarios.common import (
     OBS_DIM,  # noqa: F401 (envs.vector reads it)
+    batch_loops,
     box_ttc,
     valid_rows,
     validate_params,
@@ -186,29 +188,6 @@ def rollout_run(params: np.ndarray, driver: int) -> tuple[bool, float, float]:
             return collided, min_ttc, impact
 
 
-@njit(cache=True, parallel=True, error_model="numpy")
-def rollout_batch(params: np.ndarray, driver: int, collided: np.ndarray, min_ttc: np.ndarray,
-                  impact: np.ndarray) -> None:
-    """rollout_run over the rows (n, 4), in parallel; writes the (n,) outcomes."""
-    for i in prange(params.shape[0]):
-        collided[i], min_ttc[i], impact[i] = rollout_run(params[i], driver)
-
-
-@njit(cache=True, error_model="numpy")
-def reset_batch(state: np.ndarray, params: np.ndarray, mask: np.ndarray, obs: np.ndarray) -> None:
-    for i in range(state.shape[0]):
-        if mask[i]:
-            reset_run(state[i], params[i])
-            write_obs(obs[i], state[i])
-
-
-@njit(cache=True, error_model="numpy")
-def step_batch(state: np.ndarray, actions: np.ndarray, early_termination: bool, obs: np.ndarray,
-               terminated: np.ndarray, truncated: np.ndarray) -> None:
-    for i in range(state.shape[0]):
-        if state[i, DONE] != 0.0:
-            terminated[i] = False
-            truncated[i] = False
-            continue
-        terminated[i], truncated[i] = step_run(state[i], actions[i], early_termination)
-        write_obs(obs[i], state[i])
+rollout_batch, reset_batch, step_batch = batch_loops(sys.modules[__name__])
+"""rollout_run over the rows in parallel, and the vector env's reset and step of a batch (written once:
+envs.scenarios.common.batch_loops)."""

@@ -1,8 +1,9 @@
 """Lead-vehicle braking, in one folder, with its braking-profile family: the specs (here: `SCENARIO`, lead
 braking at a constant deceleration, and `PROFILE_SCENARIOS`, lead-braking-k4, -k8, -k16, whose deceleration over
 the event is shaped by K cosine coefficients), the compiled kernels (`kernel`: lead braking; `profile`: the
-profile's functions for every K, K = 0 being `kernel` bit for bit; `k4`, `k8`, `k16`: one module per K naming its
-parameters, state row and valid set) and the highway-env environments (`env`: LeadBrakingEnv, LeadBrakingProfileEnv
+profile's functions for every K, K = 0 being `kernel` bit for bit, and `profile.ProfileKernel(K)`, the kernel of one
+K naming its parameters, state row and valid set: the specs' "envs.scenarios.lead_braking.profile:k<K>") and the
+highway-env environments (`env`: LeadBrakingEnv, LeadBrakingProfileEnv
 and LeadBrakingK4Env, K8, K16). The registry (envs.scenarios.SCENARIOS) imports the specs; docs/r157.md defines
 the scenarios.
 """
@@ -29,10 +30,11 @@ SCENARIO = Scenario(
 
 
 def profile_scenario(K: int) -> Scenario:
-    """Lead braking with a braking profile of K cosine coefficients (the kernel: `profile` at that K)."""
+    """Lead braking with a braking profile of K cosine coefficients (the kernel: profile.ProfileKernel(K), named
+    "envs.scenarios.lead_braking.profile:k<K>")."""
     base = SCENARIO
     return Scenario(
-        f"lead-braking-k{K}", f"scenario_risk/LeadBrakingK{K}-v0", f"envs.scenarios.lead_braking.k{K}",
+        f"lead-braking-k{K}", f"scenario_risk/LeadBrakingK{K}-v0", f"envs.scenarios.lead_braking.profile:k{K}",
         base.param_names + tuple(f"profile_{k}" for k in range(1, K + 1)), base.units + ("1",) * K, 1,
         f"the lead brakes by a speed drop at a mean deceleration, its deceleration over the event shaped by {K} "
         "cosine coefficients",

@@ -1,5 +1,6 @@
 """Lead-vehicle braking as a highway-env environment (envs.scenarios.lead_braking.kernel defines the scenario), and with
-a braking profile (envs.scenarios.lead_braking.profile: LeadBrakingK4Env, K8, K16)."""
+a braking profile (envs.scenarios.lead_braking.profile, its ProfileKernel at K = 4, 8, 16: LeadBrakingK4Env, K8,
+K16)."""
 
 from __future__ import annotations
 

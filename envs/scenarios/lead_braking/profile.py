@@ -18,21 +18,29 @@ deceleration. Everything else (the ego's step, the records, early termination, t
 lights `other_accel` = the current -deceleration * m) is envs.scenarios.lead_braking.kernel's own compiled functions,
 called with the current deceleration; this module adds only that deceleration.
 
-One module per K names the scenario (envs.scenarios.lead_braking.k4, k8, k16): its parameter names, state-row
-width and validation; the compiled functions here serve every K (K is the width of the row).
+The compiled functions here serve every K (K is the width of the row); `ProfileKernel(K)` is the kernel of one
+K, what envs.scenarios.spec.Scenario.kernel gives the rest of the code: its parameter names, state-row width and
+valid set beside these functions. The specs name it "envs.scenarios.lead_braking.profile:k<K>" (this module's
+`k4`, `k8`, `k16`, ..., made on first use for any K).
 """
 
 from __future__ import annotations
 
+import functools
 import math
+import re
+import sys
+from dataclasses import dataclass
 
 import numpy as np
-from numba import njit, prange
+from numba import njit
 
 from envs.drivers import decide, initial_reaction
 from envs.physics import DT_S, HORIZON_STEPS, LENGTH_M, WIDTH_M
 from envs.scenarios.lead_braking import kernel as base
-from envs.scenarios.common import OBS_DIM, valid_rows, write_perceived  # noqa: F401  (OBS_DIM: the vector env's)
+from envs.scenarios.common import (  # noqa: F401  (OBS_DIM: the vector env's)
+    OBS_DIM, batch_loops, valid_rows, write_perceived,
+)
 
 BASE_NAMES = base.PARAM_NAMES
 BASE_UNITS = base.PARAM_UNITS
@@ -242,29 +250,79 @@ def rollout_run(params: np.ndarray, driver: int) -> tuple[bool, float, float]:
             return collided, min_ttc, impact
 
 
-@njit(cache=True, parallel=True, error_model="numpy")
-def rollout_batch(params: np.ndarray, driver: int, collided: np.ndarray, min_ttc: np.ndarray,
-                  impact: np.ndarray) -> None:
-    """rollout_run over the rows (n, 4 + K), in parallel; writes the (n,) outcomes."""
-    for i in prange(params.shape[0]):
-        collided[i], min_ttc[i], impact[i] = rollout_run(params[i], driver)
+rollout_batch, reset_batch, step_batch = batch_loops(sys.modules[__name__])
+"""rollout_run over the rows in parallel, and the vector env's reset and step of a batch (written once:
+envs.scenarios.common.batch_loops)."""
 
 
-@njit(cache=True, error_model="numpy")
-def reset_batch(state: np.ndarray, params: np.ndarray, mask: np.ndarray, obs: np.ndarray) -> None:
-    for i in range(state.shape[0]):
-        if mask[i]:
-            reset_run(state[i], params[i])
-            write_obs(obs[i], state[i])
+@dataclass(frozen=True)
+class ProfileKernel:
+    """The kernel of lead braking with a braking profile of K coefficients (d = 4 + K), as the vector env, the
+    highway-env env and the fused rollout read it: this module's compiled functions (shared by every K) and state
+    columns, with the scenario's names, state-row width, valid set and draws of reset() without params."""
+
+    K: int
+
+    rollout_batch = staticmethod(rollout_batch)  # staticmethod: a numba dispatcher would bind as a method
+    reset_batch = staticmethod(reset_batch)
+    step_batch = staticmethod(step_batch)
+    reset_run = staticmethod(reset_run)
+    record_step = staticmethod(record_step)
+    write_obs = staticmethod(write_obs)
+    COLLIDED, DONE, IMPACT, MIN_TTC, STEPS = COLLIDED, DONE, IMPACT, MIN_TTC, STEPS
+    OBS_DIM = OBS_DIM
+    DRIVER_RULE = DRIVER_RULE
+
+    @property
+    def NAME(self) -> str:
+        return name(self.K)
+
+    @property
+    def PARAM_NAMES(self) -> tuple[str, ...]:
+        return param_names(self.K)
+
+    @property
+    def PARAM_UNITS(self) -> tuple[str, ...]:
+        return param_units(self.K)
+
+    @property
+    def STRICTLY_POSITIVE(self) -> tuple[bool, ...]:
+        """The base parameters > 0; the coefficients any finite number (SIGNED)."""
+        return (True,) * 4 + (False,) * self.K
+
+    @property
+    def SIGNED(self) -> tuple[bool, ...]:
+        return (False,) * 4 + (True,) * self.K
+
+    @property
+    def N_STATE(self) -> int:
+        return n_state(self.K)
+
+    @functools.cached_property
+    def RANDOM_LOW(self) -> np.ndarray:
+        return random_box(self.K)[0]
+
+    @functools.cached_property
+    def RANDOM_HIGH(self) -> np.ndarray:
+        return random_box(self.K)[1]
+
+    def validate(self, X, copy: bool = True) -> np.ndarray:
+        """(n, 4 + K) float64 parameters, or a ValueError naming the parameter."""
+        return validate(X, self.K, copy=copy)
+
+    def is_valid(self, X) -> np.ndarray:
+        """Row-wise membership of the valid set, (n, 4 + K) -> (n,) bool."""
+        return is_valid(X, self.K)
 
 
-@njit(cache=True, error_model="numpy")
-def step_batch(state: np.ndarray, actions: np.ndarray, early_termination: bool, obs: np.ndarray,
-               terminated: np.ndarray, truncated: np.ndarray) -> None:
-    for i in range(state.shape[0]):
-        if state[i, DONE] != 0.0:
-            terminated[i] = False
-            truncated[i] = False
-            continue
-        terminated[i], truncated[i] = step_run(state[i], actions[i], early_termination)
-        write_obs(obs[i], state[i])
+@functools.cache
+def _kernel(K: int) -> ProfileKernel:
+    return ProfileKernel(K)
+
+
+def __getattr__(attr: str) -> ProfileKernel:
+    """`k<K>` (k4, k8, k16, ...): the ProfileKernel of K coefficients, one object per K."""
+    match = re.fullmatch(r"k([1-9][0-9]*)", attr)
+    if match is None:
+        raise AttributeError(f"module {__name__!r} has no attribute {attr!r}")
+    return _kernel(int(match.group(1)))
