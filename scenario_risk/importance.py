@@ -16,8 +16,8 @@ p keep theirs:
     q = a_k flow + a_w KDE(wider bandwidth) + a_p p
 
 With Adaptive(proposal="gaussian") a Gaussian (`gaussian_proposal`: the critical runs' mean and covariance, the
-covariance shrunk toward the exposure's) takes the KDE's whole share a_k on every stage (no tail kernels), and the
-stages go on until the collisions' weights have an effective sample size of GAUSSIAN_MIN_ESS_SHARE * n_critical: in
+covariance shrunk toward the exposure's) takes the KDE's share on every stage (the tail kernels keep theirs in the
+final density: without them it covered 76 % on lead braking, docs/flow-importance.md), and the stages go on until the collisions' weights have an effective sample size of GAUSSIAN_MIN_ESS_SHARE * n_critical: in
 many dimensions a KDE or a flow on a few hundred runs is too narrow along the directions the failure set leaves
 free, and p / q explodes there (docs/flow-importance.md).
 """
@@ -270,8 +270,8 @@ class Gaussian:
 # exposure density's by this share (its draws: the crude stage's). Fitted on a few hundred runs in many dimensions,
 # a sample covariance is too narrow along some directions the failure set leaves free (its eigenvalues spread), and
 # p / q explodes there; the shrinkage keeps every direction at least GAUSSIAN_SHRINK of the exposure's variance.
-# Chosen on design seeds 0-2 of the d = 20 corner (0.3 and 0.5 alike; shrinking toward the runs' own diagonal
-# instead: 2-8 x the runs; docs/flow-importance.md).
+# Chosen on design seeds 0-2 of the d = 20 corner, P = 1e-3 (0.3 and 0.5 alike, 0 far worse:
+# scripts/investigations/importance_high_d.py, docs/benchmarks/importance_high_d.txt).
 GAUSSIAN_SHRINK = 0.3
 # ... and the stages go on (to Adaptive.max_stages) until the collisions' importance weights have an effective
 # sample size of at least this share of n_critical: a Gaussian fitted on collisions of a few effective draws is
@@ -351,12 +351,11 @@ def kernel_parts(critical: np.ndarray, options: Adaptive, fit: Callable[..., Den
     """The kernel components of the importance density on the critical runs and their shares: the KDE (`fit`; or
     in its place the density `main` fits, given the exposure's draws `reference`, the KDE then giving the other
     components their bandwidth), on the final stage product Student-t kernels (in tail_edge's coordinates if
-    given; not beside a Gaussian proposal, which takes the KDE's whole share), the wide KDE."""
+    given), the wide KDE."""
     kde = fit(critical)
     components, shares = [kde if main is None else main(critical, reference)], [options.kde_share]
     h = getattr(kde, "loo_bandwidth_", None)
-    tails = not (main is not None and options.proposal == "gaussian")
-    if final and tails and options.tail_share > 0 and h is not None and hasattr(kde, "scale_"):
+    if final and options.tail_share > 0 and h is not None and hasattr(kde, "scale_"):
         # product Student-t kernels: along every axis their tails fall as a power, so p / q stays bounded
         # where p restricted to the failure set has power-law tails that a Gaussian KDE cuts off
         if tail_edge is not None:

@@ -61,8 +61,8 @@ class Adaptive:
     # linear far out): "tails" (the Student kernels), "all" (every kernel component), "none"
     proposal: str = "kde"  # the density that takes the KDE's share: "kde", "flow" (a normalizing flow fitted on
     # the same critical runs, importance.flow_proposal; the tail and wide kernels and p keep their shares), or
-    # "gaussian" (importance.gaussian_proposal, every stage, no tail kernels; the stages go on to an effective
-    # sample size of the collisions: importance.GAUSSIAN_MIN_ESS_SHARE)
+    # "gaussian" (importance.gaussian_proposal, every stage, the tail kernels kept; the stages go on to an
+    # effective sample size of the collisions: importance.GAUSSIAN_MIN_ESS_SHARE)
 
     def __post_init__(self) -> None:
         if not 0 < self.stage_fraction <= 0.5 / max(self.max_stages, 1):
