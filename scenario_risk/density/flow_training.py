@@ -14,7 +14,11 @@ masked weights cost nothing; one member per thread. Same model, split, initialis
 gradients with torch autograd to 2e-15 of the largest gradient, and check that both trainers stop every member at
 the same iteration); only the dropout noise stream differs.
 
-The early-stopping protocol, one for both trainers: after every iteration the member's validation log-likelihood
+The "loops" trainer (flow_loop_trainer) is the numba trainer's training (canonical layout, dropout stream, batch
+norm, Adam, protocol) with the MADE written as dimension-generic loops instead of generated code: compiled once for
+every d (about a minute), equal to the generated trainer to rounding (tests/test_density_flow_loop_trainer.py).
+
+The early-stopping protocol, one for all trainers: after every iteration the member's validation log-likelihood
 (evaluation mode) is computed; if it is strictly higher than the best so far, the parameters and running statistics
 are kept as the best; a member stops at the first iteration `patience` iterations after its best (n_iter_ =
 best_iter_ + patience), or at max_iter. NaN never counts as an improvement.
@@ -32,6 +36,7 @@ import torch
 from scenario_risk.density.base import check_fit_data
 from scenario_risk.density.flow_model import (FlowSettings, Params, _flat, _flow_log_prob, _Layout, _member_init,
                                               _member_masks, _select)
+from scenario_risk.density.flow_loop_trainer import _train_loops
 from scenario_risk.density.flow_numba_trainer import _train_numba
 from scenario_risk.errors import InputError
 
@@ -197,11 +202,12 @@ def train_flows(
             raise InputError(f"fit_flows: data set {i} has {X.shape[0]} points; a flow needs at least 5")
     seeds = [int(s) for s in seeds]
     dev = _resolve_device(device)
-    if trainer not in ("auto", "numba", "torch"):
-        raise InputError(f"fit_flows trainer: expected 'auto', 'numba' or 'torch', got {trainer!r}")
-    use_numba = trainer == "numba" or trainer == "auto" and dev.type == "cpu" and d <= COMPILED_MAX_D
-    if use_numba and dev.type != "cpu":
-        raise InputError(f"fit_flows: the numba trainer runs on the CPU only, device is {device!r}")
+    if trainer not in ("auto", "numba", "loops", "torch"):
+        raise InputError(f"fit_flows trainer: expected 'auto', 'numba', 'loops' or 'torch', got {trainer!r}")
+    if trainer == "auto":
+        trainer = "numba" if dev.type == "cpu" and d <= COMPILED_MAX_D else "torch"
+    if trainer != "torch" and dev.type != "cpu":
+        raise InputError(f"fit_flows: the {trainer} trainer runs on the CPU only, device is {device!r}")
     per_run = len(data) if max_members is None else max(1, int(max_members) // settings.n_init)
     fitted: list[FittedFlow] = []
     for start in range(0, len(data), per_run):
@@ -211,18 +217,20 @@ def train_flows(
             label = "fitting the flow" if len(data) == 1 else f"fitting flows {start + 1}-{start + len(batch)} of {len(data)}"
             bar = _FitProgress(len(batch) * settings.n_init, settings.max_iter, label)
         try:
-            fitted += _fit_batch(batch, seeds[start : start + per_run], settings, dev, use_numba, bar)
+            fitted += _fit_batch(batch, seeds[start : start + per_run], settings, dev, trainer, bar)
         finally:
             if bar is not None:
                 bar.close()
     return fitted
 
 
-def _fit_batch(data: list[np.ndarray], seeds: list[int], settings: FlowSettings, dev: torch.device, use_numba: bool,
+def _fit_batch(data: list[np.ndarray], seeds: list[int], settings: FlowSettings, dev: torch.device, trainer: str,
                bar: _FitProgress | None = None) -> list[FittedFlow]:
     members = _members(data, seeds, settings)
-    if use_numba:
+    if trainer == "numba":
         results = _train_numba(members, settings, seeds, bar)
+    elif trainer == "loops":
+        results = _train_loops(members, settings, seeds, bar)
     else:
         results = _train_torch(members, settings, seeds, dev, bar)
     return _pick_best(results, members, settings, seeds, dev)
