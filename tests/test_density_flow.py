@@ -289,15 +289,16 @@ def test_kernel_compilation_is_announced_once(tmp_path) -> None:
     assert "compiling" not in second.stderr
 
 
-def test_above_the_compiled_dimension_auto_is_the_torch_trainer() -> None:
-    # the oracle: trainer="torch" itself; same data and seed give the same model bit for bit; the samples (the
-    # loop inverse, flow_inverse_loops) are the torch inverse's at the same base draws to float64 rounding
+def test_above_the_compiled_dimension_auto_is_the_loop_trainer() -> None:
+    # the oracle: trainer="loops" itself (tests/test_density_flow_loop_trainer.py compares it with the generated
+    # and torch trainers); same data and seed give the same model bit for bit; the samples (the loop inverse,
+    # flow_inverse_loops) are the torch inverse's at the same base draws to float64 rounding
     d = T.COMPILED_MAX_D + 1
     X = np.random.default_rng(0).normal(size=(60, d))
     settings = FlowSettings(n_init=1, max_iter=15, patience=5)
-    (auto,), (torch_fit,) = fit_flows([X], [3], settings=settings), fit_flows([X], [3], settings=settings,
-                                                                              trainer="torch")
-    for a, b in zip(auto.params_, torch_fit.params_):
+    (auto,), (loops,) = fit_flows([X], [3], settings=settings), fit_flows([X], [3], settings=settings,
+                                                                          trainer="loops")
+    for a, b in zip(auto.params_, loops.params_):
         for key in a:
             assert torch.equal(a[key], b[key]), key
     z = np.random.default_rng(5).standard_normal((7, d))

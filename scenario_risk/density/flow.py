@@ -3,8 +3,9 @@ sample), and `fit_flows`, which fits many at once, as many independent members o
 
 The parts: flow_model (the settings, the parameters and the torch math of the density and its inverse),
 flow_training (the members, the batched torch trainer and the early-stopping protocol), flow_numba_trainer with
-flow_kernels (the generated CPU trainer, the default on the CPU), flow_loop_trainer (the same CPU training as
-dimension-generic loops, compiled once for every d), flow_eval (the compiled sampler).
+flow_kernels (the generated CPU trainer, the default on the CPU up to d = COMPILED_MAX_D), flow_loop_trainer (the
+same CPU training as dimension-generic loops, compiled once for every d; the default above), flow_eval (the compiled
+sampler).
 
 Sampling on the CPU runs a compiled sequential inverse (one conditioner per layer instead of torch's d fixed-point
 passes): flow_eval's generated code up to d = COMPILED_MAX_D, flow_inverse_loops' generic loops above (its compile
@@ -58,9 +59,10 @@ def fit_flows(
             hand-derived backward pass, members in parallel threads, no padding), "loops" (the same CPU training as
             "numba", dropout masks included, written as dimension-generic loops: compiled once for every d,
             flow_loop_trainer; equal to "numba" to rounding), or "auto". All run the same model, split,
-            initialisation and protocol; only torch's dropout noise stream differs. "auto": numba on the CPU up to
-            d = COMPILED_MAX_D (measured much faster there: no per-operation overhead, members in parallel; above it
-            the generated code takes too long to compile, flow_training.COMPILED_MAX_D), torch otherwise.
+            initialisation and protocol; only torch's dropout noise stream differs. "auto": on the CPU numba up to
+            d = COMPILED_MAX_D and loops above it (both measured much faster than torch: no per-operation
+            overhead, members in parallel; the generated code is the faster one but takes too long to compile
+            above d = 8, flow_training.COMPILED_MAX_D), torch on other devices.
         progress: a progress bar on stderr while training (only on a terminal): members trained, and the
             iteration the running ones have reached.
 

@@ -7,7 +7,7 @@ Why it is fast: K members (initialisations x data sets) live in one (K, P) param
 batched matrix products (flow_model); one Adam update, one snapshot of the best parameters and one early-stopping
 test per iteration serve all members; a member leaves the batch at the iteration it stops.
 
-On the CPU the default trainer is "numba" instead (flow_numba_trainer, on flow_kernels): code generated per
+On the CPU the default trainer is "numba" up to d = COMPILED_MAX_D and "loops" above it instead (flow_numba_trainer, on flow_kernels): code generated per
 (d, H, B, L) keeps one point's MADE in registers and vectorises across points; the permutations are moved into the
 data (batch norm reads its rows in the next layer's order), which makes every mask a compile-time constant, so
 masked weights cost nothing; one member per thread. Same model, split, initialisation and protocol as the torch trainer (tests compare losses and
@@ -44,11 +44,14 @@ __all__ = ["FittedFlow", "train_flows", "COMPILED_MAX_D"]
 
 COMPILED_MAX_D = 8
 """Largest d for which trainer="auto" (and the CPU sampler, flow.NormalizingFlow.sample) uses the generated,
-compiled kernels; above it the torch trainer runs, and the sampler the dimension-generic compiled loops
-(flow_inverse_loops). Why: the generated code is straight-line
-MADE code, whose size grows as d^2 and LLVM's compile time faster (measured on this 2-core machine under load: about
-a minute at d = 4, 27 min at d = 8, 95 min at d = 12, unfinished after 80 min at d = 20; once per machine and
-shape). Cached, the compiled trainer fits 3.4-20 x faster than torch's (d = 4, 8, 12; n = 1000, 3000)."""
+compiled kernels; above it, on the CPU, the dimension-generic compiled loops run: the loop trainer
+(flow_loop_trainer, the same training to rounding) and the loop inverse (flow_inverse_loops). Why: the generated code
+is straight-line MADE code, whose size grows as d^2 and LLVM's compile time faster (measured on this 2-core machine
+under load: about a minute at d = 4, 27 min at d = 8, 95 min at d = 12, unfinished after 80 min at d = 20; once per
+machine and shape); the loops compile once for every d (100 s from a fresh cache under load). Cached, the generated
+trainer is still the faster one up to d = 8 (the loop trainer takes 1.2-2.4 x its fit time at d = 4, 8 and
+0.74-1.2 x at d = 12), and both are much faster than torch's (loops: 1.1-27 x at d = 12 and 20, n = 1000, 3000;
+docs/benchmarks/bench_flow_loop_trainer.txt). Devices other than the CPU train with torch."""
 
 _ADAM_BETAS = (0.9, 0.999)
 _ADAM_EPS = 1e-8
@@ -205,7 +208,7 @@ def train_flows(
     if trainer not in ("auto", "numba", "loops", "torch"):
         raise InputError(f"fit_flows trainer: expected 'auto', 'numba', 'loops' or 'torch', got {trainer!r}")
     if trainer == "auto":
-        trainer = "numba" if dev.type == "cpu" and d <= COMPILED_MAX_D else "torch"
+        trainer = "torch" if dev.type != "cpu" else "numba" if d <= COMPILED_MAX_D else "loops"
     if trainer != "torch" and dev.type != "cpu":
         raise InputError(f"fit_flows: the {trainer} trainer runs on the CPU only, device is {device!r}")
     per_run = len(data) if max_members is None else max(1, int(max_members) // settings.n_init)
