@@ -65,7 +65,7 @@ nav:
   - Validation:
       - Every validation and benchmark: validation.md
       - Right about the world: world-validation.md
-      - "The flow as importance density": flow-importance.md
+      - "Importance densities in many dimensions": flow-importance.md
   - Study runs:
       - Paper preset: study-paper/report.md
       - Quick preset: study-quick/report.md
