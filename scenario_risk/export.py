@@ -9,18 +9,13 @@ outcome -> file). The scenario is told by the table's parameter columns (envs.sc
 What a file encodes (the scenario modules' geometry, scenario.md for the cut-in): every vehicle 4.3 m x 1.9 m, its
 reference point the box centre; the ego on the centre of the left lane (OpenDRIVE lane -1, world y = EGO_Y_M),
 at x = EGO_X_M, with its initial speed; the adjacent lane is the one on its right (lane -2, 3.5 m further right),
-as in the envs (the other lane's y = +3.5 m is highway-env's lane 1, to the right of the driving direction) and
-their pictures. All scripted motion starts at t = 0 and the run stops at 35 s.
+as in the envs and their pictures (scenario_risk.openscenario). All scripted motion starts at t = 0 and the run stops at 35 s.
 
-- cut-in: the cut-in vehicle on the adjacent lane centre, its rear `distance` ahead of the ego's front, at the
-  constant `cutin_speed`, changing into the ego lane with a linear lane change (constant lateral speed
-  `lateral_speed`) that lasts 3.5 m / `lateral_speed`;
-- lead-braking: the lead in the ego lane `gap` ahead at the ego's speed, braking at the constant `deceleration`
-  (a linear speed change at that rate) to max(ego_speed - speed_drop, 0), then holding its speed;
-- cut-out: the lead in the ego lane `gap` ahead at the ego's speed, leaving for the adjacent lane with a linear
-  lane change that lasts 3.5 m / `lateral_speed`; a stationary vehicle in the ego lane `obstacle_distance` beyond
-  the lead's front. (The env stops the lead dead where it hits the stationary vehicle; in the file that is the
-  simulator's collision to handle.)
+Each scenario's encoding is its data folder's writer (scenario_risk/data/scenarios/<name>/openscenario.py, its
+ScenarioData's `openscenario`): the cut-in's linear lane change into the ego lane, lead braking's constant
+deceleration to the lead's target speed, the cut-out's lane change of the lead away from a stationary vehicle. A
+scenario without a writer (cut-in-jrc, whose lateral speed ramps up before the nominal start, the braking-profile
+family) is not exported.
 
 What it cannot encode: the system under test. The ego has no controller in the file (the FSM, or your ADS, is
 what you attach in your simulator); without one most simulators hold its initial speed.
@@ -33,8 +28,7 @@ import json
 import os
 import shutil
 import tempfile
-from collections.abc import Callable, Sequence
-from dataclasses import dataclass
+from collections.abc import Sequence
 from pathlib import Path
 
 import numpy as np
@@ -43,17 +37,16 @@ import pandas as pd
 from envs.physics import DT_S, HORIZON_STEPS, LANE_WIDTH_M, LENGTH_M, WIDTH_M
 from envs.scenarios import get_scenario
 from scenario_risk import sampling
+from scenario_risk.data.scenarios.cut_in.openscenario import CUTIN_LANE, CUTIN_Y_M, initial_state  # noqa: F401
+from scenario_risk.data.spec import SCENARIO_DATA
 from scenario_risk.data.writing import check_output_folder as writable_folder
 from scenario_risk.errors import InputError
+from scenario_risk.openscenario import (ADJACENT_LANE, ADJACENT_Y_M, EGO_LANE, EGO_X_M, EGO_Y_M,  # noqa: F401
+                                        Writer, at_t0)
 
 FORMATS = ("openscenario",)
 HEIGHT_M = 1.5  # of the boxes, for 3-D viewers only (the scenario is planar)
 HORIZON_S = HORIZON_STEPS * DT_S
-EGO_X_M = 50.0  # the ego's start on the road [m]: room behind it for a viewer
-EGO_LANE, ADJACENT_LANE = -1, -2  # OpenDRIVE lane ids of a road driven in +s: the ego's, and the one on its right
-EGO_Y_M = -0.5 * LANE_WIDTH_M  # centre of lane -1 [m]
-ADJACENT_Y_M = EGO_Y_M - LANE_WIDTH_M  # centre of lane -2 [m]: the envs' y = +3.5 m, the ego's right
-CUTIN_LANE, CUTIN_Y_M = ADJACENT_LANE, ADJACENT_Y_M  # where the cut-in vehicle starts
 ROAD_FILE, INDEX_FILE, SUMMARY_FILE = "road.xodr", "index.csv", "summary.json"
 OUTCOMES = ("collision", "min_ttc", "impact_speed")
 RUN_COLUMNS = (*get_scenario("cut-in").param_names, *OUTCOMES)  # a cut-in runs table's
@@ -84,8 +77,6 @@ def read_assessment(path: str | os.PathLike) -> tuple[pd.DataFrame, str, str]:
     summary = _summary_beside(path)
     told = summary.get("scenario")
     fixed = summary.get("lateral_speed")
-    from scenario_risk.data.spec import SCENARIO_DATA
-
     told_data = SCENARIO_DATA.get(told) if isinstance(told, str) else None
     if (told_data is not None and told_data.fixed_lateral_speed and isinstance(fixed, (int, float))
             and "lateral_speed" not in runs.columns and "distance" in runs.columns):
@@ -185,92 +176,10 @@ def road(length_m: float):
     return odr
 
 
-def initial_state(ego_speed: float, cutin_speed: float, lateral_speed: float, distance: float) -> dict:
-    """World positions [m], speeds [m/s] and the lane change duration [s] of one cut-in (scenario.md's t = 0)."""
-    return {
-        "ego_x": EGO_X_M, "ego_y": EGO_Y_M, "ego_speed": float(ego_speed),
-        "cutin_x": EGO_X_M + float(distance) + LENGTH_M, "cutin_y": CUTIN_Y_M, "cutin_speed": float(cutin_speed),
-        "lane_change_s": LANE_WIDTH_M / float(lateral_speed),
-    }  # fmt: skip
-
-
-def _lead_state(case: dict) -> dict:
-    """The ego and the lead `gap` ahead of it (its rear to the ego's front), both at the ego's speed."""
-    v0, gap = float(case["ego_speed"]), float(case["gap"])
-    lead_x = EGO_X_M + gap + LENGTH_M  # the lead's rear `gap` ahead of the ego's front
-    return {"ego_x": EGO_X_M, "ego_y": EGO_Y_M, "ego_speed": v0, "lead_x": lead_x, "lead_y": EGO_Y_M, "lead_speed": v0}
-
-
-def _cut_in_state(case: dict) -> dict:
-    return initial_state(*(case[p] for p in _param_names("cut-in")))
-
-
-def _lead_braking_state(case: dict) -> dict:
-    state = _lead_state(case)
-    state["lead_target_speed"] = max(float(case["ego_speed"]) - float(case["speed_drop"]), 0.0)
-    state["lead_deceleration"] = float(case["deceleration"])
-    return state
-
-
-def _cut_out_state(case: dict) -> dict:
-    state = _lead_state(case)
-    state.update(obstacle_x=state["lead_x"] + float(case["obstacle_distance"]) + LENGTH_M, obstacle_y=EGO_Y_M,
-                 obstacle_speed=0.0, lane_change_s=LANE_WIDTH_M / float(case["lateral_speed"]))
-    return state
-
-
 def initial_states(scenario: str, case: dict) -> dict:
     """World positions [m] and speeds [m/s] of every vehicle at t = 0 and the scripted motion's numbers (lane
     change duration [s], target speed [m/s], deceleration [m/s^2]) of one case of `scenario` (its parameters)."""
     return WRITERS[scenario].initial_states(case)
-
-
-def _at_t0(name: str):
-    """A trigger that fires at t = 0."""
-    from scenariogeneration import xosc
-
-    return xosc.ValueTrigger(name, 0.0, xosc.ConditionEdge.none,
-                             xosc.SimulationTimeCondition(0.0, xosc.Rule.greaterOrEqual))
-
-
-def _group(actor: str, event_name: str, action_name: str, action):
-    """A maneuver group: `actor` does `action` from t = 0."""
-    from scenariogeneration import xosc
-
-    event = xosc.Event(event_name, xosc.Priority.override)
-    event.add_trigger(_at_t0(f"{event_name}_start"))
-    event.add_action(action_name, action)
-    maneuver = xosc.Maneuver(f"{event_name}_maneuver")
-    maneuver.add_event(event)
-    group = xosc.ManeuverGroup(f"{event_name}_group")
-    group.add_actor(actor)
-    group.add_maneuver(maneuver)
-    return group
-
-
-def _lane_change(target_lane: int, duration_s: float):
-    from scenariogeneration import xosc
-
-    return xosc.AbsoluteLaneChangeAction(
-        target_lane, xosc.TransitionDynamics(xosc.DynamicsShapes.linear, xosc.DynamicsDimension.time, duration_s))
-
-
-def _cut_in_motion(s: dict) -> list:
-    return [_group("CutIn", "cut_in_lane_change", "cut_in_constant_lateral_speed",
-                   _lane_change(EGO_LANE, s["lane_change_s"]))]
-
-
-def _lead_braking_motion(s: dict) -> list:
-    from scenariogeneration import xosc
-
-    braking = xosc.AbsoluteSpeedAction(s["lead_target_speed"], xosc.TransitionDynamics(
-        xosc.DynamicsShapes.linear, xosc.DynamicsDimension.rate, s["lead_deceleration"]))
-    return [_group("Lead", "lead_braking", "lead_constant_deceleration", braking)]
-
-
-def _cut_out_motion(s: dict) -> list:
-    return [_group("Lead", "cut_out_lane_change", "cut_out_constant_lateral_speed",
-                   _lane_change(ADJACENT_LANE, s["lane_change_s"]))]
 
 
 def _motion(scenario: str, s: dict) -> list:
@@ -278,23 +187,9 @@ def _motion(scenario: str, s: dict) -> list:
     return WRITERS[scenario].motion(s)
 
 
-@dataclass(frozen=True)
-class Writer:
-    """How one scenario's case becomes OpenSCENARIO: the entities beside the Ego, their state at t = 0 from the
-    case's parameters, and their scripted motion from that state."""
-
-    actors: tuple[str, ...]
-    initial_states: Callable[[dict], dict]
-    motion: Callable[[dict], list]
-
-
-WRITERS: dict[str, Writer] = {
-    "cut-in": Writer(("CutIn",), _cut_in_state, _cut_in_motion),
-    "lead-braking": Writer(("Lead",), _lead_braking_state, _lead_braking_motion),
-    "cut-out": Writer(("Lead", "Obstacle"), _cut_out_state, _cut_out_motion),
-}
-"""The scenarios export writes, each one line (the cut-in of the JRC's reference loop, cut-in-jrc, ramps its
-lateral speed up before the nominal start: no linear lane change holds it)."""
+WRITERS: dict[str, Writer] = {name: d.openscenario for name, d in SCENARIO_DATA.items() if d.openscenario is not None}
+"""The scenarios export writes: those whose ScenarioData has an OpenSCENARIO writer (its data folder's
+openscenario.py)."""
 SCENARIOS = tuple(WRITERS)
 ACTORS = {name: w.actors for name, w in WRITERS.items()}
 """The entities beside the Ego in each scenario's files."""
@@ -321,7 +216,7 @@ def scenario(case: dict, road_file: str = ROAD_FILE, of: str = "cut-in", system:
         init.add_init_action(name, xosc.AbsoluteSpeedAction(s[f"{key}_speed"], step))
 
     tag = of.replace("-", "_")
-    act = xosc.Act(f"{tag}_act", _at_t0("act_start"))
+    act = xosc.Act(f"{tag}_act", at_t0("act_start"))
     for group in _motion(of, s):
         act.add_maneuver_group(group)
     story = xosc.Story(f"{tag}_story")

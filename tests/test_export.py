@@ -299,7 +299,7 @@ def test_a_scenario_export_does_not_write_is_one_line_naming_it(runs_file, tmp_p
     (folder / "summary.json").write_text(json.dumps({"scenario": "cut-in-jrc", "policy": "fsm"}))
     rc, lines = _cli("--from", str(folder / "runs.parquet"), "--out", str(tmp_path / "out"))
     assert rc == 2 and lines == ["scenario-risk export: error: export writes OpenSCENARIO for the cut-in, "
-                                 "lead-braking, cut-out scenarios; this runs table is of scenario 'cut-in-jrc'"]
+                                 "cut-out, lead-braking scenarios; this runs table is of scenario 'cut-in-jrc'"]
     assert not (tmp_path / "out").exists()
 
 
@@ -316,3 +316,15 @@ def test_a_fixed_lateral_speed_assessment_exports_at_that_speed(runs_file, tmp_p
     assert rc == 0, lines
     index = pd.read_csv(tmp_path / "out" / "index.csv")
     assert (index["lateral_speed"] == 1.25).all() and (index["lane_change_s"] == LANE_WIDTH_M / 1.25).all()
+
+
+def test_a_scenario_s_writer_is_in_its_data_folder():
+    # export writes what the scenarios' ScenarioData give (their data folder's openscenario.py), nothing else
+    from scenario_risk.data.spec import SCENARIO_DATA
+    from scenario_risk.export import SCENARIOS, WRITERS
+
+    assert SCENARIOS == tuple(n for n, d in SCENARIO_DATA.items() if d.openscenario is not None)
+    assert set(SCENARIOS) == {"cut-in", "lead-braking", "cut-out"}
+    for name in SCENARIOS:
+        module = WRITERS[name].initial_states.__module__
+        assert module == f"scenario_risk.data.scenarios.{name.replace('-', '_')}.openscenario", (name, module)

@@ -40,6 +40,7 @@ class ScenarioData:
     fixed_lateral_speed: bool = False  # has the variant at one fixed lateral speed (`--lateral-speed V`)
     real_data: tuple[str, ...] = ()  # shipped real data sets a preset may study ("tno")
     paper_data: bool = False  # the paper's data (highD cut-ins) are of this scenario: its tables compare directly
+    openscenario: Any = None  # its scenario_risk.openscenario.Writer for `scenario-risk export` (None: not exported)
 
     @property
     def name(self) -> str:

@@ -1,7 +1,8 @@
 """Lead braking's data side, in one folder, with its braking-profile family: the ScenarioData of lead braking
 (`DATA`) and of lead-braking-k4, -k8, -k16 (`PROFILE_DATA`), the highD / exiD extraction rule (`rule`; with K > 0
-it fits the profile coefficients, `profile_fit`), and the exposure worlds (`world`: lead braking; `profile_world`:
-the profile worlds, whose 4-D marginal is `world`'s). The simulator side is envs/scenarios/lead_braking/.
+it fits the profile coefficients, `profile_fit`), the exposure worlds (`world`: lead braking; `profile_world`:
+the profile worlds, whose 4-D marginal is `world`'s) and lead braking's OpenSCENARIO writer (`openscenario`).
+The simulator side is envs/scenarios/lead_braking/.
 """
 
 from __future__ import annotations
@@ -11,12 +12,13 @@ from functools import partial
 from envs.scenarios import lead_braking as simulator
 from scenario_risk.data.bundle_files import BundleFiles
 from scenario_risk.data.scenario_data import Rule, ScenarioData
-from scenario_risk.data.scenarios.lead_braking import profile_world, rule, world
+from scenario_risk.data.scenarios.lead_braking import openscenario, profile_world, rule, world
 
 DATA = ScenarioData(
     simulator.SCENARIO, lambda: world.WORLD,
     BundleFiles("lead-braking", "lead_braking.csv", "lead_braking.json", 3000, 157),
     Rule(rule.NEEDS, rule.extract_lead_braking),
+    openscenario=openscenario.WRITER,
 )
 
 
