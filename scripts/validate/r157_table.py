@@ -102,7 +102,7 @@ def main(argv=None) -> int:
     rows = []
     for s in args.scenarios.split(","):
         rows += rows_for(s, "world", world(s), DRIVERS, args.reference, args.seed, args.rel_error)
-        df = bundled() if s == "cut-in" else bundled(scenario=s)
+        df = bundled(scenario=s)
         X = df[list(get_scenario(s).param_names)].to_numpy(dtype=float)
         rows += rows_for(s, "kde", KDE().fit(X), DRIVERS, args.reference, args.seed, args.rel_error)
         for r in rows[-2 * len(DRIVERS):]:

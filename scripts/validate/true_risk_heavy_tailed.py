@@ -27,12 +27,11 @@ def presets_of(scenario: str) -> tuple[str, ...]:
     from scenario_risk.data.heavy_tailed import PRESETS
     from scenario_risk.data.heavy_tailed_worlds import HEAVY_WORLDS
 
-    if scenario == "cut-in":
-        return PRESETS
-    names = tuple(n for n in HEAVY_WORLDS if n == f"heavy-{scenario}")
-    if not names:
-        raise SystemExit(f"no heavy-tailed exposure of the {scenario} scenario (cut-in, lead-braking, cut-out)")
-    return names
+    # the cut-in's heavy-tailed exposures are the presets; the others' one heavy world each
+    exposures = {"cut-in": PRESETS} | {n.removeprefix("heavy-"): (n,) for n in HEAVY_WORLDS}
+    if scenario not in exposures:
+        raise SystemExit(f"no heavy-tailed exposure of the {scenario} scenario ({', '.join(exposures)})")
+    return exposures[scenario]
 
 
 def exposure(name: str):
