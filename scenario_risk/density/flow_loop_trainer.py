@@ -211,6 +211,23 @@ def _scratch(D, H, B):  # pragma: no cover - compiled
 
 
 @numba.njit(**_JIT)
+def _load_sub(WX, WD, k, t0, n, D, H, B, hp, x, dr):  # pragma: no cover - compiled
+    """x (D, n) and dr (B, H, n) <- sub-tile t0 of tile k: the layer's inputs and the dropout multipliers of its
+    blocks (hidden units in degree order, hp); returns the inputs' offset in WX."""
+    bx = k * D * TILE + t0
+    for j in range(D):
+        for t in range(n):
+            x[j, t] = WX[bx + j * TILE + t]
+    bd = k * B * H * TILE + t0
+    for r in range(B):
+        for s in range(H):
+            row = bd + (r * H + hp[s]) * TILE
+            for t in range(n):
+                dr[r, s, t] = WD[row + t]
+    return bx
+
+
+@numba.njit(**_JIT)
 def made_forward(theta, o, D, H, B, tab, WX, WY, WD, nt, N, sc):  # pragma: no cover - compiled
     """Training forward of one MADE layer: YS <- (y, sigmoid); returns the sum over points of log prod(scale)."""
     x, dr, hs, u, a, v, op, cs, prod = sc[0], sc[1], sc[2], sc[3], sc[4], sc[5], sc[6], sc[7], sc[8]
@@ -221,16 +238,7 @@ def made_forward(theta, o, D, H, B, tab, WX, WY, WD, nt, N, sc):  # pragma: no c
             n = min(_SUB, N - k * TILE - t0)
             if n <= 0:
                 break
-            bx = k * D * TILE + t0
-            for j in range(D):
-                for t in range(n):
-                    x[j, t] = WX[bx + j * TILE + t]
-            bd = k * B * H * TILE + t0
-            for r in range(B):
-                for s in range(H):
-                    row = bd + (r * H + hp[s]) * TILE
-                    for t in range(n):
-                        dr[r, s, t] = WD[row + t]
+            _load_sub(WX, WD, k, t0, n, D, H, B, hp, x, dr)
             _made_sub(theta, o, D, H, B, tab, x, dr, True, hs, u, a, v, n)
             _made_out(theta, o, D, H, B, tab, hs, op, n)
             by = k * 2 * D * TILE + t0
@@ -246,10 +254,72 @@ def made_forward(theta, o, D, H, B, tab, WX, WY, WD, nt, N, sc):  # pragma: no c
 
 
 @numba.njit(**_JIT)
+def _block_backward(theta, o, D, H, r, tab, grad, dh, dv, u, a, v, dr, hs, n):  # pragma: no cover - compiled
+    """Backward through residual block r of a MADE on one sub-tile: dh (H, n), d loss / d the block's output, in,
+    d loss / d its input hs[r] out; the block's gradients added to grad (dv and a[r] are scratch)."""
+    hp, chh = tab[0], tab[2]
+    WA = D * H + H + r * 2 * (H * H + H)
+    BA = WA + H * H
+    WB = BA + H
+    BB = WB + H * H
+    # second dense layer of the block: dh is d loss / d its output
+    for s2 in range(H):
+        h2 = hp[s2]
+        acc = 0.0
+        for t in range(n):
+            acc += dh[s2, t]
+        grad[o + BB + h2] += acc
+        for s in range(chh[s2]):
+            acc = 0.0
+            for t in range(n):
+                acc += v[r, s, t] * dh[s2, t]
+            grad[o + WB + hp[s] * H + h2] += acc
+    for s in range(H):
+        for t in range(n):
+            dv[s, t] = 0.0
+    for s2 in range(H):
+        h2 = hp[s2]
+        for s in range(chh[s2]):
+            w = theta[o + WB + hp[s] * H + h2]
+            for t in range(n):
+                dv[s, t] += w * dh[s2, t]
+    for s in range(H):  # dv <- d loss / d a (through dropout and the ReLU)
+        for t in range(n):
+            dv[s, t] = dv[s, t] * dr[r, s, t] if a[r, s, t] > 0.0 else 0.0
+    # first dense layer of the block
+    for s2 in range(H):
+        h2 = hp[s2]
+        acc = 0.0
+        for t in range(n):
+            acc += dv[s2, t]
+        grad[o + BA + h2] += acc
+        for s in range(chh[s2]):
+            acc = 0.0
+            for t in range(n):
+                acc += u[r, s, t] * dv[s2, t]
+            grad[o + WA + hp[s] * H + h2] += acc
+    # dh <- d loss / d hs[r]: the skip path, plus the block's path where hs[r] > 0 (the sum goes into
+    # a[r], whose forward values are no longer needed)
+    du = a[r]
+    for s in range(H):
+        for t in range(n):
+            du[s, t] = 0.0
+    for s2 in range(H):
+        h2 = hp[s2]
+        for s in range(chh[s2]):
+            w = theta[o + WA + hp[s] * H + h2]
+            for t in range(n):
+                du[s, t] += w * dv[s2, t]
+    for s in range(H):
+        for t in range(n):
+            dh[s, t] = dh[s, t] + du[s, t] if hs[r, s, t] > 0.0 else dh[s, t]
+
+
+@numba.njit(**_JIT)
 def made_backward(theta, o, D, H, B, tab, WX, WY, WD, WG, grad, inv_n, nt, N, sc):  # pragma: no cover - compiled
     """Training backward of one MADE layer: G (d loss / d y) -> d loss / d x in place; gradients added to grad."""
     x, dr, hs, u, a, v, op, dh, dv, gy = sc[0], sc[1], sc[2], sc[3], sc[4], sc[5], sc[6], sc[9], sc[10], sc[11]
-    hp, cin, chh, cout = tab[0], tab[1], tab[2], tab[3]
+    hp, cin, cout = tab[0], tab[1], tab[3]
     D2 = 2 * D
     WIN, BIN = 0, D * H
     WOUT = D * H + H + B * 2 * (H * H + H)
@@ -259,16 +329,7 @@ def made_backward(theta, o, D, H, B, tab, WX, WY, WD, WG, grad, inv_n, nt, N, sc
             n = min(_SUB, N - k * TILE - t0)
             if n <= 0:
                 break
-            bx = k * D * TILE + t0
-            for j in range(D):
-                for t in range(n):
-                    x[j, t] = WX[bx + j * TILE + t]
-            bd = k * B * H * TILE + t0
-            for r in range(B):
-                for s in range(H):
-                    row = bd + (r * H + hp[s]) * TILE
-                    for t in range(n):
-                        dr[r, s, t] = WD[row + t]
+            bx = _load_sub(WX, WD, k, t0, n, D, H, B, hp, x, dr)
             _made_sub(theta, o, D, H, B, tab, x, dr, True, hs, u, a, v, n)
             by = k * D2 * TILE + t0
             for j in range(D):
@@ -298,61 +359,7 @@ def made_backward(theta, o, D, H, B, tab, WX, WY, WD, WG, grad, inv_n, nt, N, sc
                     for t in range(n):
                         dh[s, t] += w * op[c, t]
             for r in range(B - 1, -1, -1):
-                WA = D * H + H + r * 2 * (H * H + H)
-                BA = WA + H * H
-                WB = BA + H
-                BB = WB + H * H
-                # second dense layer of the block: dh is d loss / d its output
-                for s2 in range(H):
-                    h2 = hp[s2]
-                    acc = 0.0
-                    for t in range(n):
-                        acc += dh[s2, t]
-                    grad[o + BB + h2] += acc
-                    for s in range(chh[s2]):
-                        acc = 0.0
-                        for t in range(n):
-                            acc += v[r, s, t] * dh[s2, t]
-                        grad[o + WB + hp[s] * H + h2] += acc
-                for s in range(H):
-                    for t in range(n):
-                        dv[s, t] = 0.0
-                for s2 in range(H):
-                    h2 = hp[s2]
-                    for s in range(chh[s2]):
-                        w = theta[o + WB + hp[s] * H + h2]
-                        for t in range(n):
-                            dv[s, t] += w * dh[s2, t]
-                for s in range(H):  # dv <- d loss / d a (through dropout and the ReLU)
-                    for t in range(n):
-                        dv[s, t] = dv[s, t] * dr[r, s, t] if a[r, s, t] > 0.0 else 0.0
-                # first dense layer of the block
-                for s2 in range(H):
-                    h2 = hp[s2]
-                    acc = 0.0
-                    for t in range(n):
-                        acc += dv[s2, t]
-                    grad[o + BA + h2] += acc
-                    for s in range(chh[s2]):
-                        acc = 0.0
-                        for t in range(n):
-                            acc += u[r, s, t] * dv[s2, t]
-                        grad[o + WA + hp[s] * H + h2] += acc
-                # dh <- d loss / d hs[r]: the skip path, plus the block's path where hs[r] > 0 (the sum goes into
-                # a[r], whose forward values are no longer needed)
-                du = a[r]
-                for s in range(H):
-                    for t in range(n):
-                        du[s, t] = 0.0
-                for s2 in range(H):
-                    h2 = hp[s2]
-                    for s in range(chh[s2]):
-                        w = theta[o + WA + hp[s] * H + h2]
-                        for t in range(n):
-                            du[s, t] += w * dv[s2, t]
-                for s in range(H):
-                    for t in range(n):
-                        dh[s, t] = dh[s, t] + du[s, t] if hs[r, s, t] > 0.0 else dh[s, t]
+                _block_backward(theta, o, D, H, r, tab, grad, dh, dv, u, a, v, dr, hs, n)
             for s in range(H):
                 h = hp[s]
                 acc = 0.0
