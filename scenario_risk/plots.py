@@ -137,7 +137,6 @@ def plot_assessment(runs: pd.DataFrame, planes: Sequence[tuple[str, str]] | None
     panels; the legend sits below them. Returns a matplotlib Figure (Agg canvas; save it with fig.savefig).
     """
     from matplotlib.figure import Figure
-    from matplotlib.lines import Line2D
 
     if "ego_speed" in runs and "cutin_speed" in runs and "closing_speed" not in runs:
         runs = runs.assign(closing_speed=runs["ego_speed"] - runs["cutin_speed"])
@@ -157,28 +156,46 @@ def plot_assessment(runs: pd.DataFrame, planes: Sequence[tuple[str, str]] | None
     # fixed random subset of them (every collision is still drawn) and say so in the legend
     mc_shown = mc.sample(MAX_BACKGROUND_POINTS, random_state=0) if len(mc) > MAX_BACKGROUND_POINTS else mc
     for ax, (xc, yc) in zip(axes, planes):
-        ax.scatter(mc_shown[xc], mc_shown[yc], s=2, c="0.65", alpha=0.5, lw=0, rasterized=True, zorder=1)
-        if len(ad):
-            ax.scatter(ad[xc], ad[yc], s=2, c="tab:green", alpha=0.3, lw=0, rasterized=True, zorder=1)
-        ax.scatter(is_[xc], is_[yc], s=2, c="tab:blue", alpha=0.3, lw=0, rasterized=True, zorder=1)
-        ax.scatter(hits["is"][xc], hits["is"][yc], s=6, marker="x", c="tab:red", lw=0.5, alpha=0.25, rasterized=True,
-                   zorder=2)
-        if len(hits["ad"]):
-            ax.scatter(hits["ad"][xc], hits["ad"][yc], s=6, marker="x", c="tab:orange", lw=0.5, alpha=0.5,
-                       rasterized=True, zorder=3)
-        big = len(hits["mc"]) <= 300  # a few: large diamonds; many (crude MC only): smaller, still on top
-        ax.scatter(hits["mc"][xc], hits["mc"][yc], s=34 if big else 10, marker="D", c="k", edgecolors="white",
-                   lw=0.8 if big else 0.3, zorder=5, rasterized=not big)
-        # the importance density's heavy-tailed (Cauchy) share draws a few runs far out, where p is ~0: frame
-        # the exposure's runs and the collisions that carry weight, not those
-        shown = pd.concat([h[[xc, yc]] for h in _weighty(hits).values()])
-        if len(mc_shown) or len(shown):
-            background = mc_shown if len(mc_shown) else shown
-            ax.set_xlim(*_limits(background[xc], shown[xc]))
-            ax.set_ylim(*_limits(background[yc], shown[yc]))
-        ax.set_xlabel(labels.get(xc, xc))
-        ax.set_ylabel(labels.get(yc, yc))
-        ax.grid(alpha=0.25, lw=0.5)
+        _draw_plane(ax, xc, yc, mc_shown, ad, is_, hits, labels)
+    handles = _legend_handles(mc, mc_shown, ad, is_, hits, counted)
+    fig.legend(handles=handles, loc="outside lower center", ncol=3, fontsize=8, frameon=False)
+    _weights_panel(axes[-1], hits, is_, counted, weight_cap, spec)
+    if title:
+        fig.suptitle(title, fontsize=10)
+    return fig
+
+
+def _draw_plane(ax, xc: str, yc: str, mc_shown, ad, is_, hits: dict, labels: dict) -> None:
+    """One parameter plane (xc, yc) of plot_assessment: the runs of each stage, their collisions on top (crude MC's
+    last and largest), framed on the exposure's runs and the collisions that carry weight."""
+    ax.scatter(mc_shown[xc], mc_shown[yc], s=2, c="0.65", alpha=0.5, lw=0, rasterized=True, zorder=1)
+    if len(ad):
+        ax.scatter(ad[xc], ad[yc], s=2, c="tab:green", alpha=0.3, lw=0, rasterized=True, zorder=1)
+    ax.scatter(is_[xc], is_[yc], s=2, c="tab:blue", alpha=0.3, lw=0, rasterized=True, zorder=1)
+    ax.scatter(hits["is"][xc], hits["is"][yc], s=6, marker="x", c="tab:red", lw=0.5, alpha=0.25, rasterized=True,
+               zorder=2)
+    if len(hits["ad"]):
+        ax.scatter(hits["ad"][xc], hits["ad"][yc], s=6, marker="x", c="tab:orange", lw=0.5, alpha=0.5,
+                   rasterized=True, zorder=3)
+    big = len(hits["mc"]) <= 300  # a few: large diamonds; many (crude MC only): smaller, still on top
+    ax.scatter(hits["mc"][xc], hits["mc"][yc], s=34 if big else 10, marker="D", c="k", edgecolors="white",
+               lw=0.8 if big else 0.3, zorder=5, rasterized=not big)
+    # the importance density's heavy-tailed (Cauchy) share draws a few runs far out, where p is ~0: frame
+    # the exposure's runs and the collisions that carry weight, not those
+    shown = pd.concat([h[[xc, yc]] for h in _weighty(hits).values()])
+    if len(mc_shown) or len(shown):
+        background = mc_shown if len(mc_shown) else shown
+        ax.set_xlim(*_limits(background[xc], shown[xc]))
+        ax.set_ylim(*_limits(background[yc], shown[yc]))
+    ax.set_xlabel(labels.get(xc, xc))
+    ax.set_ylabel(labels.get(yc, yc))
+    ax.grid(alpha=0.25, lw=0.5)
+
+
+def _legend_handles(mc, mc_shown, ad, is_, hits: dict, counted) -> list:
+    """plot_assessment's legend: each stage's runs and collisions with their counts."""
+    from matplotlib.lines import Line2D
+
     sampled = f", {len(mc_shown)} shown" if len(mc_shown) < len(mc) else ""
     final = (f"; {len(counted)} in the final stage, which the estimate counts" if len(counted) < len(hits["mc"])
              else "")
@@ -198,8 +215,12 @@ def plot_assessment(runs: pd.DataFrame, planes: Sequence[tuple[str, str]] | None
                                  label=f"adaptation runs, shaping the importance density ({len(ad)})"))
         handles.append(Line2D([], [], ls="", marker="x", ms=6, color="tab:orange",
                               label=f"adaptation collisions ({len(hits['ad'])})"))
-    fig.legend(handles=handles, loc="outside lower center", ncol=3, fontsize=8, frameon=False)
-    ax = axes[-1]
+    return handles
+
+
+def _weights_panel(ax, hits: dict, is_, counted, weight_cap: float | None, spec) -> None:
+    """plot_assessment's last panel: the importance weights of the IS collisions (the weight cap dashed), or for
+    crude Monte Carlo alone the impact speeds of the collisions the estimate counts."""
     w = hits["is"]["weight"].to_numpy()
     w = w[w > 0]
     if w.size:
@@ -229,9 +250,6 @@ def plot_assessment(runs: pd.DataFrame, planes: Sequence[tuple[str, str]] | None
     else:
         ax.text(0.5, 0.5, "no collision", ha="center", va="center", transform=ax.transAxes)
         ax.set_axis_off()
-    if title:
-        fig.suptitle(title, fontsize=10)
-    return fig
 
 
 def _impact_speeds(ax, speeds: np.ndarray, final_only: bool, struck: str) -> None:

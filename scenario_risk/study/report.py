@@ -128,10 +128,15 @@ def headline(summary: pd.DataFrame, table: pd.DataFrame, event: str = "cut-in") 
 
 def findings(summary: pd.DataFrame, table: pd.DataFrame, event: str = "cut-in") -> list[str]:
     """Findings of this run, as sentences with this run's numbers (event: as in `headline`)."""
-    out = []
-    both = {"kde", "nf"} <= set(table["estimator"])
-    if not both:
+    if not {"kde", "nf"} <= set(table["estimator"]):
         return ["Only one estimator was run; no comparison."]
+    return (_likelihood_findings(summary) + _risk_findings(summary, table, event) + _all_data_findings(summary, table)
+            + _diagnostics_findings(table))
+
+
+def _likelihood_findings(summary: pd.DataFrame) -> list[str]:
+    """The held-out (bulk) and Pareto-front log-likelihood, against each other, the truth and the paper."""
+    out = []
     # 1. the bulk
     s = _metric(summary, "loglik_test")
     if len(s):
@@ -169,6 +174,12 @@ def findings(summary: pd.DataFrame, table: pd.DataFrame, event: str = "cut-in") 
             + (f"; truth {s['truth_median'].iloc[0]:.2f} and {s['truth_median'].iloc[-1]:.2f}"
                if np.isfinite(s["truth_median"]).all() else "")
             + f". Paper: {PAPER['loglik_front']['finding']}.")
+    return out
+
+
+def _risk_findings(summary: pd.DataFrame, table: pd.DataFrame, event: str) -> list[str]:
+    """The collision probability: the paper procedure, the accurate P under the same densities, the truth."""
+    out = []
     # 3. risk: the paper procedure, the accurate P under the same density, the truth
     r = _risk_frame(summary)
     s = summary[summary["metric"] == "probability"].sort_values("fraction").reset_index(drop=True)
@@ -204,6 +215,13 @@ def findings(summary: pd.DataFrame, table: pd.DataFrame, event: str = "cut-in") 
                 f"{_ratio_range(r['nf_accurate'].to_numpy(dtype=float) / truth)}; the paper procedure against the "
                 f"truth: KDE {_ratio_range(r['kde_paper'].to_numpy(dtype=float) / truth)}, NF "
                 f"{_ratio_range(r['nf_paper'].to_numpy(dtype=float) / truth)}.")
+    return out
+
+
+def _all_data_findings(summary: pd.DataFrame, table: pd.DataFrame) -> list[str]:
+    """The spread of the answers with all data (100 %): the KDE's is simulation noise alone."""
+    out = []
+    s = summary[summary["metric"] == "probability"].sort_values("fraction").reset_index(drop=True)
     full = s[s["fraction"] >= 1.0]
     if len(full):
         f1 = full.iloc[0]
@@ -223,6 +241,12 @@ def findings(summary: pd.DataFrame, table: pd.DataFrame, event: str = "cut-in") 
         text += (". Paper: with all data the KDE's IQR is almost zero, the NF's not"
                  + (f" (with {len(g)} repetitions an IQR is a rough measure)." if len(g) < 10 else "."))
         out.append(text)
+    return out
+
+
+def _diagnostics_findings(table: pd.DataFrame) -> list[str]:
+    """The Assessor's reliability flags, and the accurate P's that stopped short of their target."""
+    out = []
     unrel = table.groupby("estimator")["reliable"].apply(lambda r_: 1 - r_.mean())
     out.append("**Risk diagnostics.** Share of paper-procedure estimates the Assessor flagged as not reliable: "
                + ", ".join(f"{e.upper()} {100 * v:.0f} %" for e, v in unrel.items()) + ".")
