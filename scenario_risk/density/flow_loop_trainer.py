@@ -254,6 +254,33 @@ def made_forward(theta, o, D, H, B, tab, WX, WY, WD, nt, N, sc):  # pragma: no c
 
 
 @numba.njit(**_JIT)
+def _dense_backward(theta, w0, b0, hp, chh, H, inp, dout, din, grad, n):  # pragma: no cover - compiled
+    """Backward through one masked dense layer H -> H of a residual block (weights at theta[w0:], row-major by
+    input unit, bias at theta[b0:]) on one sub-tile: the bias and weight gradients from its input inp (H, n) and
+    d loss / d its output dout (H, n) added to grad; din (H, n) <- d loss / d its input."""
+    for s2 in range(H):
+        h2 = hp[s2]
+        acc = 0.0
+        for t in range(n):
+            acc += dout[s2, t]
+        grad[b0 + h2] += acc
+        for s in range(chh[s2]):
+            acc = 0.0
+            for t in range(n):
+                acc += inp[s, t] * dout[s2, t]
+            grad[w0 + hp[s] * H + h2] += acc
+    for s in range(H):
+        for t in range(n):
+            din[s, t] = 0.0
+    for s2 in range(H):
+        h2 = hp[s2]
+        for s in range(chh[s2]):
+            w = theta[w0 + hp[s] * H + h2]
+            for t in range(n):
+                din[s, t] += w * dout[s2, t]
+
+
+@numba.njit(**_JIT)
 def _block_backward(theta, o, D, H, r, tab, grad, dh, dv, u, a, v, dr, hs, n):  # pragma: no cover - compiled
     """Backward through residual block r of a MADE on one sub-tile: dh (H, n), d loss / d the block's output, in,
     d loss / d its input hs[r] out; the block's gradients added to grad (dv and a[r] are scratch)."""
@@ -262,54 +289,15 @@ def _block_backward(theta, o, D, H, r, tab, grad, dh, dv, u, a, v, dr, hs, n):  
     BA = WA + H * H
     WB = BA + H
     BB = WB + H * H
-    # second dense layer of the block: dh is d loss / d its output
-    for s2 in range(H):
-        h2 = hp[s2]
-        acc = 0.0
-        for t in range(n):
-            acc += dh[s2, t]
-        grad[o + BB + h2] += acc
-        for s in range(chh[s2]):
-            acc = 0.0
-            for t in range(n):
-                acc += v[r, s, t] * dh[s2, t]
-            grad[o + WB + hp[s] * H + h2] += acc
-    for s in range(H):
-        for t in range(n):
-            dv[s, t] = 0.0
-    for s2 in range(H):
-        h2 = hp[s2]
-        for s in range(chh[s2]):
-            w = theta[o + WB + hp[s] * H + h2]
-            for t in range(n):
-                dv[s, t] += w * dh[s2, t]
+    # second dense layer of the block: dh is d loss / d its output; dv <- d loss / d its input
+    _dense_backward(theta, o + WB, o + BB, hp, chh, H, v[r], dh, dv, grad, n)
     for s in range(H):  # dv <- d loss / d a (through dropout and the ReLU)
         for t in range(n):
             dv[s, t] = dv[s, t] * dr[r, s, t] if a[r, s, t] > 0.0 else 0.0
-    # first dense layer of the block
-    for s2 in range(H):
-        h2 = hp[s2]
-        acc = 0.0
-        for t in range(n):
-            acc += dv[s2, t]
-        grad[o + BA + h2] += acc
-        for s in range(chh[s2]):
-            acc = 0.0
-            for t in range(n):
-                acc += u[r, s, t] * dv[s2, t]
-            grad[o + WA + hp[s] * H + h2] += acc
-    # dh <- d loss / d hs[r]: the skip path, plus the block's path where hs[r] > 0 (the sum goes into
-    # a[r], whose forward values are no longer needed)
+    # first dense layer of the block; dh <- d loss / d hs[r]: the skip path, plus the block's path where hs[r] > 0
+    # (the block's part goes into a[r], whose forward values are no longer needed)
     du = a[r]
-    for s in range(H):
-        for t in range(n):
-            du[s, t] = 0.0
-    for s2 in range(H):
-        h2 = hp[s2]
-        for s in range(chh[s2]):
-            w = theta[o + WA + hp[s] * H + h2]
-            for t in range(n):
-                du[s, t] += w * dv[s2, t]
+    _dense_backward(theta, o + WA, o + BA, hp, chh, H, u[r], dv, du, grad, n)
     for s in range(H):
         for t in range(n):
             dh[s, t] = dh[s, t] + du[s, t] if hs[r, s, t] > 0.0 else dh[s, t]
