@@ -17,9 +17,10 @@ p keep theirs:
 
 With Adaptive(proposal="gaussian") a Gaussian (`gaussian_proposal`: the critical runs' mean and covariance, the
 covariance shrunk toward the exposure's) takes the KDE's share on every stage (the tail kernels keep theirs in the
-final density: without them it covered 76 % on lead braking, docs/flow-importance.md), and the stages go on until the collisions' weights have an effective sample size of GAUSSIAN_MIN_ESS_SHARE * n_critical: in
-many dimensions a KDE or a flow on a few hundred runs is too narrow along the directions the failure set leaves
-free, and p / q explodes there (docs/flow-importance.md).
+final density: without them it covered 76 % on lead braking), and the stages go on until the collisions' weights
+have an effective sample size of GAUSSIAN_MIN_ESS_SHARE * n_critical: in many dimensions a KDE or a flow on a few
+hundred runs is too narrow along the directions the failure set leaves free, and p / q explodes there
+(docs/flow-importance.md).
 """
 
 from __future__ import annotations
@@ -320,7 +321,7 @@ def defensive_mixture(density: Density, critical: np.ndarray, options: Adaptive,
         main = None
     edge = edge_coordinates(critical) if built_in and options.edge_coordinates != "none" else None
     if edge is not None and options.edge_coordinates == "all":
-        if reference is not None:
+        if reference is not None and main is not None:
             R = np.asarray(reference, dtype=float)
             with np.errstate(divide="ignore", invalid="ignore"):
                 reference = edge.to_edge(R[np.all(R[:, edge.dims] > 0, axis=1)])
