@@ -9,7 +9,8 @@ outcome -> file). The scenario is told by the table's parameter columns (envs.sc
 What a file encodes (the scenario modules' geometry, scenario.md for the cut-in): every vehicle 4.3 m x 1.9 m, its
 reference point the box centre; the ego on the centre of the left lane (OpenDRIVE lane -1, world y = EGO_Y_M),
 at x = EGO_X_M, with its initial speed; the adjacent lane is the one on its right (lane -2, 3.5 m further right),
-as in the envs and their pictures (scenario_risk.openscenario). All scripted motion starts at t = 0 and the run stops at 35 s.
+as in the envs and their pictures (scenario_risk.openscenario). All scripted motion starts at t = 0 and the run
+stops at 35 s.
 
 Each scenario's encoding is its data folder's writer (scenario_risk/data/scenarios/<name>/openscenario.py, its
 ScenarioData's `openscenario`): the cut-in's linear lane change into the ego lane, lead braking's constant

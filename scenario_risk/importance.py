@@ -250,7 +250,8 @@ class Gaussian:
         d = self.mean.shape[0]
         cov = np.asarray(cov, dtype=float)
         if self.mean.ndim != 1 or cov.shape != (d, d):
-            raise ValueError(f"a Gaussian needs a mean (d,) and a covariance (d, d), got {self.mean.shape}, {cov.shape}")
+            raise ValueError(f"a Gaussian needs a mean (d,) and a covariance (d, d), got {self.mean.shape}, "
+                             f"{cov.shape}")
         try:
             self.chol = np.linalg.cholesky(cov)
         except np.linalg.LinAlgError:

@@ -160,7 +160,7 @@ class _StreamDropout:
 
     def __init__(self, p: float, seed: int, dev: torch.device, dtype: torch.dtype) -> None:
         self.keep, self.dtype = 1.0 - p, dtype
-        self.key = LT._member_seeds([_StreamDropout.seed], 1, 1)[0]
+        self.key = NT.member_seeds([_StreamDropout.seed], 1, 1)[0]
         self.counter = np.uint64(0)
 
     def draw(self, L: int, B: int, K: int, N: int, H: int) -> list[list[torch.Tensor]]:

@@ -36,6 +36,8 @@ from scenario_risk.density.flow_kernels.layout import canonical_index
 from scenario_risk.density.flow_kernels.steps import (TILE, adam_step, bn_backward, bn_forward, dropout_fill,
                                                       sum_squares, tile_rows)
 from scenario_risk.density.flow_model import FlowSettings, _flat, _Layout
+from scenario_risk.density.flow_numba_trainer import (_run_kernel, _running_to_torch_order, best_buffers, member_seeds,
+                                                      pack_members, unpack_results)
 
 if TYPE_CHECKING:
     from scenario_risk.density.flow_training import _FitProgress, _Members
@@ -542,62 +544,18 @@ def train_all(thetas, Xtr, tr_off, Xva, va_off, perms, H, B, tab, seeds, dropout
 # ----------------------------------------------------------------------------------------------------------------
 
 
-def _member_seeds(seeds: list[int], n_init: int, K: int) -> np.ndarray:
-    """The dropout stream's key of every member: the generated trainer's (flow_numba_trainer._train_numba)."""
-    return np.array(
-        [np.random.SeedSequence([seeds[k // n_init], 3, k % n_init]).generate_state(1, np.uint64)[0] for k in range(K)],
-        dtype=np.uint64,
-    )
-
-
-def _running_to_torch_order(running_c: np.ndarray, degrees: np.ndarray) -> np.ndarray:
-    """(L, 2, d) canonical running statistics -> data-order (L, 2, d)."""
-    out = np.empty_like(running_c)
-    for layer in range(running_c.shape[0]):
-        out[layer][:, np.argsort(degrees[layer], kind="stable")] = running_c[layer]
-    return out
-
-
 def _train_loops(members: _Members, settings: FlowSettings, seeds: list[int],
                  bar: _FitProgress | None = None) -> dict[int, tuple]:
     """Train all members with the loop kernels (one per thread); results as in flow_training._pick_best."""
-    from scenario_risk.density.flow_numba_trainer import _run_kernel
-
     layout = members.layout
     d, H, B, L, K = layout.d, layout.H, layout.B, layout.L, len(members.params)
-    states = [canonical_index(d, H, B, L, deg) for deg in members.degrees]
-    thetas_t = np.stack([torch.cat([t.reshape(-1) for t in _flat(p)]).numpy() for p in members.params])
-    thetas = np.ascontiguousarray(np.stack([th[idx] for th, (idx, _) in zip(thetas_t, states)]))
-    perms = np.ascontiguousarray(np.stack([pm for _, pm in states]))
-    tr_off = np.concatenate([[0], np.cumsum([len(a) for a in members.train_sets])]).astype(np.int64)
-    va_off = np.concatenate([[0], np.cumsum([len(a) for a in members.val_sets])]).astype(np.int64)
-    best_theta = thetas.copy()
-    best_running = np.zeros((K, L, 2, d))
-    best_val = np.empty(K)
-    best_iter = np.zeros(K, dtype=np.int64)
-    n_iter = np.zeros(K, dtype=np.int64)
-    progress_k = np.zeros(K, dtype=np.int64)
-    args = (
-        thetas, np.ascontiguousarray(np.concatenate(members.train_sets), dtype=np.float64), tr_off,
-        np.ascontiguousarray(np.concatenate(members.val_sets), dtype=np.float64), va_off, perms, H, B, _tables(d, H),
-        _member_seeds(seeds, settings.n_init, K), float(settings.dropout), float(settings.bn_momentum),
-        float(settings.lr), int(settings.max_iter), int(settings.patience), best_theta, best_running, best_val,
-        best_iter, n_iter, progress_k,
-    )
+    states, data = pack_members(members, canonical_index)
+    best = best_buffers(data[0], L, d)
+    args = (*data, H, B, _tables(d, H), member_seeds(seeds, settings.n_init, K), float(settings.dropout),
+            float(settings.bn_momentum), float(settings.lr), int(settings.max_iter), int(settings.patience), *best)
     _ensure_compiled()
-    _run_kernel(train_all, args, bar, progress_k)
-    sizes = [int(np.prod(s)) for s in layout.shapes.values()] * L
-    shapes = [s for s in layout.shapes.values()] * L
-    results = {}
-    for k in range(K):
-        theta_k = np.empty_like(best_theta[k])
-        theta_k[states[k][0]] = best_theta[k]
-        flat = [torch.from_numpy(c.copy()).reshape(1, *s)
-                for c, s in zip(np.split(theta_k, np.cumsum(sizes)[:-1]), shapes)]
-        running = torch.from_numpy(_running_to_torch_order(best_running[k], members.degrees[k])[None, :, :, None, :]
-                                   .copy())
-        results[k] = (flat, running, float(best_val[k]), int(best_iter[k]), int(n_iter[k]))
-    return results
+    _run_kernel(train_all, args, bar, best[-1])
+    return unpack_results(members, states, *best[:-1])
 
 
 def _loop_loss_grad(layout: _Layout, theta: np.ndarray, degrees: np.ndarray, X: np.ndarray,

@@ -32,39 +32,68 @@ def _train_numba(members: _Members, settings: FlowSettings, seeds: list[int],
     """Run the generated CPU kernels on all members (one per thread); results as in `_pick_best`."""
     layout = members.layout
     d, H, B, L, K = layout.d, layout.H, layout.B, layout.L, len(members.params)
-    mod = flow_kernels.kernels(d, H, B, L)
-    states = [flow_kernels.canonical_index(d, H, B, L, deg) for deg in members.degrees]
+    states, data = pack_members(members, flow_kernels.canonical_index)
+    best = best_buffers(data[0], L, d)
+    args = (*data, member_seeds(seeds, settings.n_init, K), float(settings.dropout), float(settings.bn_momentum),
+            float(settings.lr), int(settings.max_iter), int(settings.patience), *best)
+    _run_kernel(flow_kernels.kernels(d, H, B, L).train_all, args, bar, best[-1])
+    return unpack_results(members, states, *best[:-1])
+
+
+# ----------------------------------------------------------------------------------------------------------------
+# Glue between flow_training's members (torch layout) and a compiled trainer's canonical arrays; shared with
+# flow_loop_trainer
+# ----------------------------------------------------------------------------------------------------------------
+
+
+def pack_members(members: _Members, canonical_index) -> tuple[list, tuple]:
+    """The members in a compiled trainer's canonical layout: (states, (thetas (K, P), training rows, their offsets
+    (K + 1,), validation rows, their offsets, perms (K, L, d))); states: each member's (canonical index, perms)
+    from canonical_index(d, H, B, L, degrees)."""
+    layout = members.layout
+    d, H, B, L = layout.d, layout.H, layout.B, layout.L
+    states = [canonical_index(d, H, B, L, deg) for deg in members.degrees]
     thetas_t = np.stack([torch.cat([t.reshape(-1) for t in _flat(p)]).numpy() for p in members.params])
     thetas = np.ascontiguousarray(np.stack([th[idx] for th, (idx, _) in zip(thetas_t, states)]))
     perms = np.ascontiguousarray(np.stack([pm for _, pm in states]))
     tr_off = np.concatenate([[0], np.cumsum([len(a) for a in members.train_sets])]).astype(np.int64)
     va_off = np.concatenate([[0], np.cumsum([len(a) for a in members.val_sets])]).astype(np.int64)
-    n_init = settings.n_init
-    member_seeds = np.array(
+    train = np.ascontiguousarray(np.concatenate(members.train_sets), dtype=np.float64)
+    val = np.ascontiguousarray(np.concatenate(members.val_sets), dtype=np.float64)
+    return states, (thetas, train, tr_off, val, va_off, perms)
+
+
+def member_seeds(seeds: list[int], n_init: int, K: int) -> np.ndarray:
+    """The dropout stream's key of every member (K,): initialisation k % n_init of data set k // n_init."""
+    return np.array(
         [np.random.SeedSequence([seeds[k // n_init], 3, k % n_init]).generate_state(1, np.uint64)[0] for k in range(K)],
         dtype=np.uint64,
     )
-    best_theta = thetas.copy()
-    best_running = np.zeros((K, L, 2, d))
-    best_val = np.empty(K)
-    best_iter = np.zeros(K, dtype=np.int64)
-    n_iter = np.zeros(K, dtype=np.int64)
-    progress_k = np.zeros(K, dtype=np.int64)
-    args = (
-        thetas, np.ascontiguousarray(np.concatenate(members.train_sets), dtype=np.float64), tr_off,
-        np.ascontiguousarray(np.concatenate(members.val_sets), dtype=np.float64), va_off, perms, member_seeds,
-        float(settings.dropout), float(settings.bn_momentum), float(settings.lr), int(settings.max_iter),
-        int(settings.patience), best_theta, best_running, best_val, best_iter, n_iter, progress_k,
-    )
-    _run_kernel(mod.train_all, args, bar, progress_k)
+
+
+def best_buffers(thetas: np.ndarray, L: int, d: int) -> tuple:
+    """What a compiled trainer writes: (best_theta, best_running (K, L, 2, d), best_val, best_iter, n_iter,
+    progress (K,), the members' iterations so far)."""
+    K = thetas.shape[0]
+    return (thetas.copy(), np.zeros((K, L, 2, d)), np.empty(K), np.zeros(K, dtype=np.int64),
+            np.zeros(K, dtype=np.int64), np.zeros(K, dtype=np.int64))
+
+
+def unpack_results(members: _Members, states: list, best_theta: np.ndarray, best_running: np.ndarray,
+                   best_val: np.ndarray, best_iter: np.ndarray, n_iter: np.ndarray) -> dict[int, tuple]:
+    """The trainer's best members back in the torch layout, as flow_training._pick_best takes them."""
+    layout = members.layout
+    L = layout.L
     sizes = [int(np.prod(s)) for s in layout.shapes.values()] * L
     shapes = [s for s in layout.shapes.values()] * L
     results = {}
-    for k in range(K):
+    for k in range(len(states)):
         theta_k = np.empty_like(best_theta[k])
         theta_k[states[k][0]] = best_theta[k]
-        flat = [torch.from_numpy(c.copy()).reshape(1, *s) for c, s in zip(np.split(theta_k, np.cumsum(sizes)[:-1]), shapes)]
-        running = torch.from_numpy(_running_to_torch_order(best_running[k], members.degrees[k])[None, :, :, None, :].copy())
+        flat = [torch.from_numpy(c.copy()).reshape(1, *s)
+                for c, s in zip(np.split(theta_k, np.cumsum(sizes)[:-1]), shapes)]
+        running = torch.from_numpy(_running_to_torch_order(best_running[k], members.degrees[k])[None, :, :, None, :]
+                                   .copy())
         results[k] = (flat, running, float(best_val[k]), int(best_iter[k]), int(n_iter[k]))
     return results
 
