@@ -12,32 +12,16 @@ from scenario_risk.density import flow_numba_trainer as NT
 from scenario_risk.density import flow_training as T
 from scenario_risk.density.flow_kernels import intrinsics, steps
 from scenario_risk.density import FlowSettings, NormalizingFlow, fit_flows
+from helpers.flow_members import random_member
 
 torch.set_num_threads(1)  # the torch trainer's tiny ops lose badly to thread barriers on a shared 2-core machine
 
 SMALL = dict(max_iter=60, patience=20, n_init=2)
 
 
-def _random_member(d: int, seed: int):
-    layout = M._Layout(d, FlowSettings())
-    rng = np.random.default_rng(seed)
-    masks, degrees = M._member_masks(layout, rng)
-    params = M._member_init(layout, masks, torch.Generator().manual_seed(seed))
-    gen = torch.Generator().manual_seed(seed + 1)
-    for layer, p in enumerate(params):  # move away from the near-identity start so every path matters
-        for k, v in p.items():
-            v += 0.3 * torch.randn(v.shape, dtype=torch.float64, generator=gen)
-            if k in masks[layer]:
-                v *= torch.from_numpy(masks[layer][k])
-    flat_mask = np.concatenate(
-        [masks[l].get(k, np.ones(s)).reshape(-1) for l in range(layout.L) for k, s in layout.shapes.items()]
-    )
-    return layout, params, flat_mask, degrees
-
-
 @pytest.mark.parametrize("d", [1, 3])
 def test_numba_loss_gradient_and_statistics_equal_torch_autograd(d: int) -> None:
-    layout, params, fmask, degrees = _random_member(d, 0)
+    layout, params, fmask, degrees = random_member(d, 0)
     rng = np.random.default_rng(1)
     N = steps.TILE + 44  # two tiles, the second one partial
     X = rng.normal(size=(N, d)) * 3 + 5
@@ -69,7 +53,7 @@ def test_numba_loss_gradient_and_statistics_equal_torch_autograd(d: int) -> None
 def test_numba_gradient_is_bitwise_reproducible_wherever_memory_lies() -> None:
     # the vectorised loops check for overlapping arrays at run time; with every block in one allocation the outcome
     # (and so the rounding) cannot depend on addresses
-    layout, params, _, degrees = _random_member(3, 4)
+    layout, params, _, degrees = random_member(3, 4)
     theta = torch.cat([t.detach().reshape(-1) for t in M._flat(params)]).numpy()
     X = np.random.default_rng(2).normal(size=(300, 3))
     drops = (np.random.default_rng(3).random((layout.L, layout.B, 300, layout.H)) < 0.8) / 0.8
@@ -98,7 +82,7 @@ def test_vectorised_exp_and_log_are_accurate_to_rounding() -> None:
 
 
 def test_sample_inverts_the_density_direction() -> None:
-    layout, params, _, _ = _random_member(3, 2)
+    layout, params, _, _ = random_member(3, 2)
     running = torch.ones((1, layout.L, 2, 1, 3), dtype=torch.float64)
     running[:, :, 0] = 0.3
     z = torch.randn((1, 50, 3), dtype=torch.float64, generator=torch.Generator().manual_seed(0))

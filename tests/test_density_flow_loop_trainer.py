@@ -26,30 +26,13 @@ from scenario_risk.density import flow_model as M
 from scenario_risk.density import flow_numba_trainer as NT
 from scenario_risk.density import flow_training as T
 from scenario_risk.density.flow_kernels import steps
+from helpers.flow_members import random_member
 
 torch.set_num_threads(1)
 
 
-def _random_member(d: int, seed: int):
-    """A member moved away from its near-identity start (tests/test_density_flow.py's helper)."""
-    layout = M._Layout(d, FlowSettings())
-    rng = np.random.default_rng(seed)
-    masks, degrees = M._member_masks(layout, rng)
-    params = M._member_init(layout, masks, torch.Generator().manual_seed(seed))
-    gen = torch.Generator().manual_seed(seed + 1)
-    for layer, p in enumerate(params):
-        for k, v in p.items():
-            v += 0.3 * torch.randn(v.shape, dtype=torch.float64, generator=gen)
-            if k in masks[layer]:
-                v *= torch.from_numpy(masks[layer][k])
-    flat_mask = np.concatenate(
-        [masks[l].get(k, np.ones(s)).reshape(-1) for l in range(layout.L) for k, s in layout.shapes.items()]
-    )
-    return layout, params, flat_mask, degrees
-
-
 def _step_case(d: int, N: int = steps.TILE + 44):
-    layout, params, fmask, degrees = _random_member(d, 0)
+    layout, params, fmask, degrees = random_member(d, 0)
     rng = np.random.default_rng(1)
     X = rng.normal(size=(N, d)) * 3 + 5
     drops = (rng.random((layout.L, layout.B, N, layout.H)) < 0.8) / 0.8
