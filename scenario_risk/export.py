@@ -82,8 +82,9 @@ def read_assessment(path: str | os.PathLike) -> tuple[pd.DataFrame, str, str]:
     if (told_data is not None and told_data.fixed_lateral_speed and isinstance(fixed, (int, float))
             and "lateral_speed" not in runs.columns and "distance" in runs.columns):
         runs.insert(list(runs.columns).index("distance"), "lateral_speed", float(fixed))
-    # the summary's word where the columns cannot tell (the cut-in-jrc's are the cut-in's), else the columns'
-    scenario = runs_scenario(runs, str(path), told if told == "cut-in-jrc" else None)
+    # the summary's word where it names a scenario (the columns cannot tell the cut-in-jrc's from the cut-in's, nor a
+    # braking-profile table from lead braking's, whose columns it holds), else the columns'
+    scenario = runs_scenario(runs, str(path), told if told_data is not None else None)
     return runs, scenario, system_name(summary)
 
 

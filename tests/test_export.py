@@ -303,6 +303,25 @@ def test_a_scenario_export_does_not_write_is_one_line_naming_it(runs_file, tmp_p
     assert not (tmp_path / "out").exists()
 
 
+def test_a_braking_profile_table_is_refused_not_exported_as_lead_braking(tmp_path):
+    # its columns hold lead braking's: without the summary's word it would be written without its profile
+    import json
+
+    from envs.scenarios import get_scenario
+
+    spec = get_scenario("lead-braking-k4")
+    runs = pd.DataFrame([spec.check_params[0]] * 3, columns=list(spec.param_names))
+    runs["collision"], runs["min_ttc"], runs["impact_speed"] = [True, False, False], [0.0, 1.0, 2.0], [3.0, 0.0, 0.0]
+    folder = tmp_path / "k4"
+    folder.mkdir()
+    runs.to_parquet(folder / "runs.parquet")
+    (folder / "summary.json").write_text(json.dumps({"scenario": "lead-braking-k4", "policy": "fsm"}))
+    rc, lines = _cli("--from", str(folder / "runs.parquet"), "--out", str(tmp_path / "out"))
+    assert rc == 2 and lines == ["scenario-risk export: error: export writes OpenSCENARIO for the cut-in, "
+                                 "cut-out, lead-braking scenarios; this runs table is of scenario 'lead-braking-k4'"]
+    assert not (tmp_path / "out").exists()
+
+
 def test_a_fixed_lateral_speed_assessment_exports_at_that_speed(runs_file, tmp_path):
     """assess --lateral-speed V writes runs without the column and V in summary.json: every case at V."""
     import json
