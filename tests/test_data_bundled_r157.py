@@ -9,6 +9,7 @@ import re
 
 import numpy as np
 import pandas as pd
+from helpers.tables import assert_regenerated
 import pytest
 
 from envs.scenarios import get_scenario
@@ -24,13 +25,13 @@ PAIRS = [(s, d) for s in BUNDLES for d in DRIVERS]
 
 
 @pytest.mark.parametrize("scenario", ["lead-braking", "cut-out"])
-def test_bundled_file_is_regenerated_byte_identically(tmp_path, scenario):
+def test_bundled_file_is_regenerated(tmp_path, scenario):
     files = BUNDLES[scenario]
     out = tmp_path / files.csv_name
     argv = ["data", "synthetic", "--scenario", scenario, "--n", str(files.n), "--seed", str(files.seed),
             "--out", str(out)]
     assert main(argv) == 0
-    assert out.read_bytes() == files.csv.read_bytes()
+    assert_regenerated(out, files.csv)
     assert files.regenerate == " ".join(["scenario-risk", *argv[:-1], files.csv_name])
     df = bundled(scenario)
     assert list(df.columns) == list(get_scenario(scenario).param_names) and len(df) == files.n

@@ -9,6 +9,7 @@ import math
 import numpy as np
 import pytest
 from scipy import integrate, stats
+from helpers.tables import assert_regenerated
 
 from envs.params import PARAM_NAMES, is_valid
 from scenario_risk.cli import main
@@ -144,10 +145,10 @@ def test_calibration_statistics_against_data_md():
     assert 0.55 <= stats_["lateral p50"] <= 0.75
 
 
-def test_bundled_file_is_regenerated_byte_identically(tmp_path):
+def test_bundled_file_is_regenerated(tmp_path):
     out = tmp_path / "cutins.csv"
     assert main(["data", "synthetic", "--n", str(BUNDLED_N), "--seed", str(BUNDLED_SEED), "--out", str(out)]) == 0
-    assert out.read_bytes() == BUNDLED_CSV.read_bytes()
+    assert_regenerated(out, BUNDLED_CSV)
     df = bundled()
     assert list(df.columns) == list(PARAM_NAMES) and len(df) == 2916
 

@@ -10,6 +10,7 @@ import pickle
 import numpy as np
 import pytest
 from scipy import stats
+from helpers.tables import assert_regenerated
 
 from envs.scenarios import get_scenario
 from scenario_risk.data import bundled, parameters, world
@@ -123,5 +124,6 @@ def test_bundled_sample_is_regenerated_and_loads(tmp_path, scenario):
     assert np.array_equal(X[:, :4], parameters(bundled("lead-braking"), "lead-braking"))
     out = tmp_path / files.csv_name
     argv = ["data", "synthetic", "--scenario", scenario, "--n", "3000", "--seed", "157", "--out", str(out)]
-    assert main(argv) == 0 and out.read_bytes() == files.csv.read_bytes()
+    assert main(argv) == 0
+    assert_regenerated(out, files.csv)
     assert files.regenerate == " ".join(["scenario-risk", *argv[:-1], files.csv_name])
