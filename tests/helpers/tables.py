@@ -7,9 +7,9 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-# numpy's vectorised exp / log take other code paths on other CPUs (AVX-512 or not) and may differ there by a unit
-# in the last place: the bundled files were written on a machine with AVX-512; on one without it (AMD EPYC, numpy
-# 2.4.6) 2-5 % of the regenerated values are one ulp off, and a profile coefficient computed from such values is off
+# numpy's vectorised math takes CPU-specific code paths (AVX-512 among them) that may differ by a unit in the last
+# place: on an AMD EPYC without AVX-512 (numpy 2.4.6) 2-5 % of the values regenerated from the bundled files'
+# commands are one ulp off the files written by an earlier machine, and a profile coefficient computed from such values is off
 # by up to 2e-16 of its column's largest magnitude. Byte for byte holds on a machine like the writer's.
 MAX_ULP = 4
 
