@@ -59,12 +59,34 @@ def test_check_values(env, params, collision, impact_speed, min_ttc):
     assert info["min_ttc"] == pytest.approx(min_ttc, abs=1e-6)
 
 
+GAPS = np.arange(1.0, 121.0)
+
+
+def _boundary(collided) -> int | None:
+    """Largest colliding gap of GAPS, + 1 (scenario.md's table), from a collision flag per gap; None: none."""
+    hits = GAPS[np.asarray(collided, dtype=bool)]
+    return int(hits.max()) + 1 if len(hits) else None
+
+
 def test_boundary_table(env):
-    gaps = np.arange(1.0, 121.0)
+    # the 2880-run scan by the fused rollout (equal to this env: tests/test_batched.py), then the env
+    # itself on both sides of every boundary; the whole scan through the env is the slow test below
     for (ego_kmh, cut_kmh), expected in BOUNDARY.items():
         for v_lat, want in zip(LATERAL_SPEEDS, expected):
-            hits = [g for g in gaps if run(env, (ego_kmh / 3.6, cut_kmh / 3.6, v_lat, g))[0]["collision"]]
-            got = int(max(hits)) + 1 if hits else None
+            params = np.array([[ego_kmh / 3.6, cut_kmh / 3.6, v_lat, g] for g in GAPS])
+            got = _boundary(envs.rollout(params, "fsm")["collision"])
+            assert got == want, (ego_kmh, cut_kmh, v_lat)
+            if got is not None:
+                assert run(env, (ego_kmh / 3.6, cut_kmh / 3.6, v_lat, got - 1.0))[0]["collision"]
+            for g in (got, 120.0) if got is not None else (1.0, 120.0):
+                assert not run(env, (ego_kmh / 3.6, cut_kmh / 3.6, v_lat, float(g)))[0]["collision"]
+
+
+@pytest.mark.slow
+def test_boundary_table_through_the_env(env):
+    for (ego_kmh, cut_kmh), expected in BOUNDARY.items():
+        for v_lat, want in zip(LATERAL_SPEEDS, expected):
+            got = _boundary([run(env, (ego_kmh / 3.6, cut_kmh / 3.6, v_lat, g))[0]["collision"] for g in GAPS])
             assert got == want, (ego_kmh, cut_kmh, v_lat)
 
 
