@@ -216,7 +216,8 @@ def test_api_errors_are_value_errors():
     with pytest.raises(ValueError, match="unknown preset"):
         get_dims_preset("dimz")
     p = DIMS_PRESETS["dims"]
-    assert (12, 10_000) not in p.cells and p.repetitions_of(20, 3000) == 5 and p.repetitions_of(4, 300) == 6
+    assert len(p.cells) == 16 and p.repetitions_of(20, 10_000) == 5 and p.repetitions_of(4, 300) == 6
+    assert DimsPreset(name="x", skip=((12, 10_000),)).cells == [c for c in p.cells if c != (12, 10_000)]
     assert len(set(p.units)) == p.n_units == sum(p.repetitions_of(*c) for c in p.cells)
 
 

@@ -181,13 +181,13 @@ class DimsPreset:
 
 DIMS_PRESETS: dict[str, DimsPreset] = {
     # The design of issue #25 as run in docs/study-dims/: d = 4, 8, 12, 20 x n = 300 ... 10 000, the study's flow
-    # protocol, the FSM (true P 0.011 at d = 4, 0.014 above: n P = 3 to 140 events with a collision). n = 10 000
-    # runs at d = 4 only and the dearest cells get 5 repetitions instead of 6: measured units (d = 8, n = 3000:
-    # 77 s of flow fit; d = 4, n = 10 000: 50 s; d = 20, n = 1000: 29 s of fit and 23 s of risk; at load 4-5) put
-    # the d = 8 .. 20 cells at n = 10 000 past the hour the run had on two cores shared with other work
-    # (docs/study.md, "Across dimensions").
-    "dims": DimsPreset(name="dims", repetitions=6, skip=((8, 10_000), (12, 10_000), (20, 10_000)),
-                       fewer=(((4, 10_000), 5), ((12, 3000), 5), ((20, 3000), 5))),
+    # protocol, the FSM (true P 0.011 at d = 4, 0.014 above: n P = 3 to 140 events with a collision). The dearest
+    # cells (n = 10 000, and n = 3000 at d = 12 and 20) get 5 repetitions instead of 6. The first run (session 10)
+    # skipped n = 10 000 at d = 8, 12, 20 (5-8 flow-minutes a unit with torch above d = 8); they were added in
+    # session 12, when the loop-based compiled trainer fits above d = 8 (docs/study.md, "Across dimensions").
+    "dims": DimsPreset(name="dims", repetitions=6,
+                       fewer=(((4, 10_000), 5), ((8, 10_000), 5), ((12, 3000), 5), ((12, 10_000), 5),
+                              ((20, 3000), 5), ((20, 10_000), 5))),
     # Seconds, for tests: two dimensions, two small sizes, a flow of a few iterations; d = 4 and 12, not 8: the
     # compiled flow trainer at d = 8 takes 10-27 min to compile on a fresh machine (flow_training.COMPILED_MAX_D).
     "dims-smoke": DimsPreset(name="dims-smoke", dims=(4, 12), sizes=(60, 120), repetitions=2, n_test=300,
