@@ -62,7 +62,7 @@ def fit_flows(
             initialisation and protocol; only torch's dropout noise stream differs. "auto": on the CPU numba up to
             d = COMPILED_MAX_D and loops above it (both measured much faster than torch: no per-operation
             overhead, members in parallel; the generated code is the faster one but takes too long to compile
-            above d = 8, flow_training.COMPILED_MAX_D), torch on other devices.
+            above d = 4, flow_training.COMPILED_MAX_D), torch on other devices.
         progress: a progress bar on stderr while training (only on a terminal): members trained, and the
             iteration the running ones have reached.
 

@@ -7,7 +7,7 @@ Why it is fast: K members (initialisations x data sets) live in one (K, P) param
 batched matrix products (flow_model); one Adam update, one snapshot of the best parameters and one early-stopping
 test per iteration serve all members; a member leaves the batch at the iteration it stops.
 
-On the CPU the default trainer is "numba" up to d = COMPILED_MAX_D and "loops" above it instead (flow_numba_trainer, on flow_kernels): code generated per
+On the CPU the default trainer is "numba" up to d = COMPILED_MAX_D = 4 and "loops" above it instead (flow_numba_trainer, on flow_kernels): code generated per
 (d, H, B, L) keeps one point's MADE in registers and vectorises across points; the permutations are moved into the
 data (batch norm reads its rows in the next layer's order), which makes every mask a compile-time constant, so
 masked weights cost nothing; one member per thread. Same model, split, initialisation and protocol as the torch trainer (tests compare losses and
@@ -42,16 +42,19 @@ from scenario_risk.errors import InputError
 
 __all__ = ["FittedFlow", "train_flows", "COMPILED_MAX_D"]
 
-COMPILED_MAX_D = 8
+COMPILED_MAX_D = 4
 """Largest d for which trainer="auto" (and the CPU sampler, flow.NormalizingFlow.sample) uses the generated,
 compiled kernels; above it, on the CPU, the dimension-generic compiled loops run: the loop trainer
 (flow_loop_trainer, the same training to rounding) and the loop inverse (flow_inverse_loops). Why: the generated code
 is straight-line MADE code, whose size grows as d^2 and LLVM's compile time faster (measured on this 2-core machine
 under load: about a minute at d = 4, 27 min at d = 8, 95 min at d = 12, unfinished after 80 min at d = 20; once per
 machine and shape); the loops compile once for every d (100 s from a fresh cache under load). Cached, the generated
-trainer is still the faster one up to d = 8 (the loop trainer takes 1.2-2.4 x its fit time at d = 4, 8 and
-0.74-1.2 x at d = 12), and both are much faster than torch's (loops: 1.1-27 x at d = 12 and 20, n = 1000, 3000;
-docs/benchmarks/bench_flow_loop_trainer.txt). Devices other than the CPU train with torch."""
+trainer is the faster one at d = 4 and 8 (the loop trainer takes 2.0-2.4 x its fit time at d = 4, 1.2-1.5 x at
+d = 8, docs/benchmarks/bench_flow_loop_trainer.txt), but a first fit at d = 5 to 8 that waits up to half an hour for
+its compile is a trap (it was 8 until session 12: the d = 8 scenario lead-braking-k4 compiled for 27 min before its
+first flow), so the generated code serves d <= 4, every base scenario's dimension, where its compile is a minute.
+Both compiled trainers are much faster than torch's (loops: 8-10 x at d = 8, 1.1-27 x at d = 12 and 20, n = 1000,
+3000). Devices other than the CPU train with torch."""
 
 _ADAM_BETAS = (0.9, 0.999)
 _ADAM_EPS = 1e-8

@@ -184,12 +184,13 @@ DIMS_PRESETS: dict[str, DimsPreset] = {
     # protocol, the FSM (true P 0.011 at d = 4, 0.014 above: n P = 3 to 140 events with a collision). The dearest
     # cells (n = 10 000, and n = 3000 at d = 12 and 20) get 5 repetitions instead of 6. The first run (session 10)
     # skipped n = 10 000 at d = 8, 12, 20 (5-8 flow-minutes a unit with torch above d = 8); they were added in
-    # session 12, when the loop-based compiled trainer fits above d = 8 (docs/study.md, "Across dimensions").
+    # session 12, fitted by the loop-based compiled trainer (the default above d = 4 since then; the units before
+    # used the generated trainer at d = 8 and torch above, equal to it to rounding; docs/study.md).
     "dims": DimsPreset(name="dims", repetitions=6,
                        fewer=(((4, 10_000), 5), ((8, 10_000), 5), ((12, 3000), 5), ((12, 10_000), 5),
                               ((20, 3000), 5), ((20, 10_000), 5))),
-    # Seconds, for tests: two dimensions, two small sizes, a flow of a few iterations; d = 4 and 12, not 8: the
-    # compiled flow trainer at d = 8 takes 10-27 min to compile on a fresh machine (flow_training.COMPILED_MAX_D).
+    # Seconds, for tests: two dimensions, two small sizes, a flow of a few iterations; d = 4 and 12 (the generated
+    # and the loop trainer, flow_training.COMPILED_MAX_D).
     "dims-smoke": DimsPreset(name="dims-smoke", dims=(4, 12), sizes=(60, 120), repetitions=2, n_test=300,
                              rel_error=0.5, max_simulations=50_000,
                              flow=(("n_init", 1), ("max_iter", 20), ("patience", 5))),
