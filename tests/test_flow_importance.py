@@ -159,7 +159,8 @@ def _validation_script():
 
 def test_the_validation_script_runs_a_scenario_against_its_stored_truth(tmp_path, capsys):
     # a corner and lead braking (d = 4) under its world, the KDE proposal, one seed: the scenario row's truth is the
-    # world's stored P; a rerun on the same CSV runs nothing again
+    # world's stored P, its options the Assessor's for a built-in scenario (as `assess --proposal` runs it; the
+    # script ran Adaptive() there until session 12), the corner's Adaptive(); a rerun on the same CSV runs nothing
     from scenario_risk.data import world
 
     script, csv = _validation_script(), tmp_path / "runs.csv"
@@ -172,12 +173,17 @@ def test_the_validation_script_runs_a_scenario_against_its_stored_truth(tmp_path
     assert row["P"] == world("lead-braking").true_probability_of("cc_human") and row["driver"] == "cc_human"
     assert row["P_std_error"] > 0 and row["ci_low"] < row["estimate"] < row["ci_high"]
     out = capsys.readouterr().out
-    assert "| lead-braking (cc_human) | 4 | kde |" in out and "| corner | 4 | kde | 1e-03 |" in out
+    assert row["options"] == "SCENARIO_ADAPTIVE" and runs.set_index("problem").loc["corner", "options"] == "Adaptive()"
+    assert "| lead-braking (cc_human) | 4 | kde | SCENARIO_ADAPTIVE |" in out
+    assert "| corner | 4 | kde | Adaptive() | 1e-03 |" in out
     assert script.main(argv) == 0 and len(script.read_runs(str(csv))) == 2
+    assert script.main([*argv, "--user-options"]) == 0
+    assert sorted(script.read_runs(str(csv))["options"]) == ["Adaptive()", "Adaptive()", "SCENARIO_ADAPTIVE"]
 
 
 def test_the_validation_script_reads_runs_from_before_the_scenario_mode(tmp_path, capsys):
-    # a CSV without the 'problem' column (the corner's runs before --scenario) is summarised as the corner's
+    # a CSV without the 'problem' and 'options' columns (the corner's runs before --scenario) is summarised as the
+    # corner's, run with Adaptive()
     script, csv = _validation_script(), tmp_path / "old.csv"
     cols = dict(d=4, proposal="kde", P=1e-3, estimate=[1.0e-3, 1.1e-3], std_error=5e-5, covered=True, reliable=True,
                 target_met=True, target=0.1, rel_half_width=0.09, n_simulations=15_000, n_final=1000,
@@ -185,7 +191,7 @@ def test_the_validation_script_reads_runs_from_before_the_scenario_mode(tmp_path
     pd.DataFrame(cols).to_csv(csv, index=False)
     assert script.main(["--summarise", str(csv)]) == 0
     out = capsys.readouterr().out
-    assert "| corner | 4 | kde | 1e-03 | 2 |" in out
+    assert "| corner | 4 | kde | Adaptive() | 1e-03 | 2 |" in out
     assert math.isclose(script.summarise(script.read_runs(str(csv)))["mean/truth"].iloc[0], 1.05)
 
 

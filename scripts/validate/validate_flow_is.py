@@ -1,7 +1,11 @@
 """The flow as importance density against the KDE (#25): adaptive importance sampling to +-R on the Gaussian corner
 z_1 > t, z_2 > t in d dimensions (scenario_risk.validation.analytic, exact P), and on a built-in scenario
 (--scenario, e.g. lead-braking-k16) under its world's exact density (scenario_risk.data.world) against the world's
-stored true P for --driver, Adaptive(proposal="kde") against Adaptive(proposal="flow"), the same seeds for both.
+stored true P for --driver, proposal "kde" against "flow" and "gaussian", the same seeds for each. The adaptive
+options are the Assessor's defaults for the problem with the proposal replaced, as `scenario-risk assess --proposal`
+runs them: Adaptive() for the corner (a user's simulator), SCENARIO_ADAPTIVE for a built-in scenario (edge
+coordinates, 0.15 to p); --user-options runs a scenario with Adaptive() instead (the rows of sessions 10-11, which
+did so by mistake, have options "Adaptive()" in the CSV).
 
 Per (problem, d, P, proposal): coverage of the true P by the 95 % interval, mean / truth and its z-score, the spread (standard
 deviation of the estimates over their median reported standard error, asked to be <= 1.25; and the ratio of the 90th
@@ -29,13 +33,15 @@ import warnings
 import numpy as np
 import pandas as pd
 
+from dataclasses import replace
+
 from scenario_risk.assessor import Adaptive, Assessor, RiskWarning
 from scenario_risk.data import world
 from scenario_risk.options import PROPOSALS
 from scenario_risk.sampling import Z95
 from scenario_risk.validation.analytic import Problem, crude_runs_for, gaussian_exposure
 
-KEY = ["problem", "d", "proposal", "P", "seed"]
+KEY = ["problem", "d", "proposal", "options", "P", "seed"]
 SCENARIOS = ("lead-braking", "lead-braking-k4", "lead-braking-k8", "lead-braking-k16")
 
 
@@ -55,9 +61,10 @@ def scenario_task(name: str, driver: str) -> tuple[str, int, float]:
 
 
 def run_one(problem: str, d: int, proposal: str, p: float, seed: int, rel_error: float,
-            max_simulations: int | None = None, driver: str | None = None) -> dict:
+            max_simulations: int | None = None, driver: str | None = None, user_options: bool = False) -> dict:
     """One estimate with the given proposal (at most max_simulations): its row. problem 'corner': the Gaussian
-    corner's P in d dimensions; otherwise a scenario, under its world for the driver, whose true P is p."""
+    corner's P in d dimensions; otherwise a scenario, under its world for the driver, whose true P is p. The
+    Assessor's default adaptive options with the proposal replaced (user_options: Adaptive()'s)."""
     t0 = time.perf_counter()
     if problem == "corner":
         corner = Problem("corner", p, gaussian_exposure(d))
@@ -68,10 +75,13 @@ def run_one(problem: str, d: int, proposal: str, p: float, seed: int, rel_error:
         truth_se = float(density.true_std_error_of(driver))
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", RiskWarning)
-        est = assessor.estimate(density, seed=seed, rel_error=rel_error, options=Adaptive(proposal=proposal),
+        base = Adaptive() if user_options else assessor.default_options
+        est = assessor.estimate(density, seed=seed, rel_error=rel_error, options=replace(base, proposal=proposal),
                                 max_simulations=max_simulations)
     lo, hi = est.ci
-    return {"problem": problem, "driver": driver or "", "d": d, "proposal": proposal, "P": p, "P_std_error": truth_se,
+    options = "Adaptive()" if base == Adaptive() else "SCENARIO_ADAPTIVE"
+    return {"problem": problem, "driver": driver or "", "d": d, "proposal": proposal, "options": options, "P": p,
+            "P_std_error": truth_se,
             "seed": seed, "estimate": est.probability,
             "std_error": est.std_error, "ci_low": lo, "ci_high": hi, "covered": bool(lo <= p <= hi),
             "reliable": est.reliable, "pareto_k": est.pareto_k, "collisions_is": est.collisions_is,
@@ -81,19 +91,24 @@ def run_one(problem: str, d: int, proposal: str, p: float, seed: int, rel_error:
 
 
 def read_runs(path: str) -> pd.DataFrame:
-    """A --csv file's runs; rows written before the scenario mode (no 'problem' column) are the corner's."""
+    """A --csv file's runs; rows written before the scenario mode (no 'problem' column) are the corner's, rows
+    written before the 'options' column ran Adaptive()."""
     runs = pd.read_csv(path)
     if "problem" not in runs:
         runs.insert(0, "problem", "corner")
+    if "options" not in runs:
+        runs.insert(runs.columns.get_loc("proposal") + 1, "options", "Adaptive()")
+    runs["options"] = runs["options"].fillna("Adaptive()")
     return runs
 
 
 def summarise(runs: pd.DataFrame) -> pd.DataFrame:
-    """One row per (problem, d, proposal, P): see the module docstring."""
+    """One row per (problem, d, proposal, options, P): see the module docstring."""
     rows = []
     # the corner's rows first, then the scenarios', each by d, the larger P first
     runs = runs.assign(order=runs["problem"].ne("corner"), minus_p=-runs["P"])
-    for (_, d, problem, _, proposal), g in runs.groupby(["order", "d", "problem", "minus_p", "proposal"], sort=True):
+    groups = runs.groupby(["order", "d", "problem", "minus_p", "options", "proposal"], sort=True)
+    for (_, d, problem, _, options, proposal), g in groups:
         p = g["P"].iloc[0]
         ratio = g["estimate"] / p
         sem = g["estimate"].std(ddof=1) / math.sqrt(len(g))
@@ -101,7 +116,8 @@ def summarise(runs: pd.DataFrame) -> pd.DataFrame:
         target = g["target"].iloc[0]
         rows.append({
             "problem": problem if problem == "corner" else f"{problem} ({g['driver'].iloc[0]})",
-            "d": d, "proposal": proposal, "P": p, "seeds": len(g), "cap": g["max_simulations"].iloc[0],
+            "d": d, "proposal": proposal, "options": options, "P": p, "seeds": len(g),
+            "cap": g["max_simulations"].iloc[0],
             "coverage %": 100 * g["covered"].mean(),
             "mean/truth": ratio.mean(),
             "z of mean": (g["estimate"].mean() - p) / sem if sem > 0 else float("nan"),
@@ -152,6 +168,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--scenario", nargs="+", default=[], choices=SCENARIOS,
                     help="built-in scenarios too, each under its world's exact density against its stored true P")
     ap.add_argument("--driver", default="cc_human", help="the scenarios' driver (default cc_human)")
+    ap.add_argument("--user-options", action="store_true",
+                    help="run the scenarios with Adaptive() (a user's simulator's options), not SCENARIO_ADAPTIVE")
     ap.add_argument("--rel-error", type=float, default=0.1, help="precision target R (default 0.1)")
     ap.add_argument("--seeds", type=int, default=50)
     ap.add_argument("--first-seed", type=int, default=20_000, help="seeds first-seed .. first-seed + seeds - 1")
@@ -181,10 +199,11 @@ def main(argv: list[str] | None = None) -> int:
             break
         for problem, d, p in tasks:
             for proposal in args.proposal:
-                if (problem, d, proposal, p, seed) in done:
+                options = "Adaptive()" if problem == "corner" or args.user_options else "SCENARIO_ADAPTIVE"
+                if (problem, d, proposal, options, p, seed) in done:
                     continue
                 row = run_one(problem, d, proposal, p, seed, args.rel_error, args.max_simulations,
-                              driver=None if problem == "corner" else args.driver)
+                              driver=None if problem == "corner" else args.driver, user_options=args.user_options)
                 rows.append(row)
                 print(f"seed {seed} {problem} d={d} {proposal}: P/truth {row['estimate'] / p:.3f}, covered "
                       f"{row['covered']}, {row['n_simulations']} simulations ({row['n_final']} final), "
