@@ -7,7 +7,8 @@ runs them: Adaptive() for the corner (a user's simulator), SCENARIO_ADAPTIVE for
 coordinates, 0.15 to p); --user-options runs a scenario with Adaptive() instead (the rows of sessions 10-11, which
 did so by mistake, have options "Adaptive()" in the CSV).
 
-Per (problem, d, P, proposal): coverage of the true P by the 95 % interval, mean / truth and its z-score, the spread (standard
+Per (problem, d, P, proposal, options): coverage of the true P by the 95 % interval (and the share of runs whose
+interval lies below the truth, and above it), mean / truth and its z-score, the spread (standard
 deviation of the estimates over their median reported standard error, asked to be <= 1.25; and the ratio of the 90th
 to the 10th percentile of P_hat / P), flagged share, median simulations, median final-stage runs, and crude MC's runs
 for the same target, (1 - P) / (P (R / 1.96)^2), over the median simulations. Every run is appended to --csv as it
@@ -119,6 +120,8 @@ def summarise(runs: pd.DataFrame) -> pd.DataFrame:
             "d": d, "proposal": proposal, "options": options, "P": p, "seeds": len(g),
             "cap": g["max_simulations"].iloc[0],
             "coverage %": 100 * g["covered"].mean(),
+            "truth above %": 100 * (g["ci_high"] < p).mean() if "ci_high" in g else math.nan,  # interval too low
+            "truth below %": 100 * (g["ci_low"] > p).mean() if "ci_low" in g else math.nan,
             "mean/truth": ratio.mean(),
             "z of mean": (g["estimate"].mean() - p) / sem if sem > 0 else float("nan"),
             "sd / median SE": g["estimate"].std(ddof=1) / g["std_error"].median(),
@@ -137,7 +140,8 @@ def summarise(runs: pd.DataFrame) -> pd.DataFrame:
 def markdown(table: pd.DataFrame) -> str:
     """The summary as a markdown table."""
     two = {"mean/truth", "z of mean", "sd / median SE", "P90/P10"}
-    one = {"coverage %", "flagged %", "target met %", "median half-width %", "median s / run"}
+    one = {"coverage %", "truth above %", "truth below %", "flagged %", "target met %", "median half-width %",
+           "median s / run"}
     lines = ["| " + " | ".join(table.columns) + " |", "|" + "---|" * len(table.columns)]
     for _, r in table.iterrows():
         cells = []
