@@ -1,5 +1,6 @@
 """Where the adaptive importance sampling misses a scenario's failure set under its world, and what it costs (#25:
-the lead-braking rows of docs/flow-importance.md cover 86-92 %, their misses nearly all on the low side).
+the lead-braking rows of docs/flow-importance.md covered 86-93 %, their misses nearly all on the low side; this
+found the cause, those runs' options: Adaptive() against the Assessor's SCENARIO_ADAPTIVE).
 
 For each seed, the Assessor's IS path (crude_limit=0, as for a user's simulator) estimates P under the scenario's
 exact world to +-10 % with the given proposal; its final importance density q is then scored on reference
@@ -26,13 +27,13 @@ import envs
 from envs.scenarios import get_scenario
 from scenario_risk import Assessor
 from scenario_risk.assessor import Adaptive, RiskWarning
+from scenario_risk.data import world as world_of
+from scenario_risk.sampling import sample_valid
 
 OPTIONS = {  # the adaptive options a run starts from; proposal replaced
     "scenario": "the Assessor's for a built-in scenario (SCENARIO_ADAPTIVE: edge coordinates, 0.15 to p)",
     "user": "Adaptive(), the Assessor's for a user's simulator (x units, 0.05 to p)",
 }
-from scenario_risk.data import world as world_of
-from scenario_risk.sampling import sample_valid
 
 
 def reference_collisions(world, scenario: str, driver: str, n: int, seed: int, chunk: int = 1_000_000):
