@@ -35,6 +35,7 @@ from scenario_risk.study import metrics
 from scenario_risk.study.presets import _FLOW_FIELDS, CONTENDERS
 from scenario_risk.study.results import StudyFolder, summarize  # noqa: F401 (summarize: the fraction study's)
 from scenario_risk.study.units import Unit
+from scenario_risk.study.workers import start_worker
 
 __all__ = ["DimsPreset", "DIMS_PRESETS", "DIM_SCENARIOS", "get_dims_preset", "scenario_of_dim", "dims_seeds",
            "run_unit", "DimsFolder", "run_dims", "DimsRun"]
@@ -385,7 +386,7 @@ _PRESET: DimsPreset | None = None
 def _init_worker(preset: DimsPreset) -> None:
     global _PRESET
     _PRESET = preset
-    os.environ.setdefault("OMP_NUM_THREADS", "1")
+    start_worker()
 
 
 def _run_in_worker(d: int, n: int, repetition: int) -> pd.DataFrame:

@@ -22,6 +22,7 @@ from scenario_risk.errors import InputError
 from scenario_risk.study.presets import Preset
 from scenario_risk.study.results import StudyFolder, fingerprint, summarize
 from scenario_risk.study.units import Context, Task, plan, run_task
+from scenario_risk.study.workers import start_worker
 
 __all__ = ["StudyRun", "connect", "pending", "execute", "run_study"]
 
@@ -77,7 +78,7 @@ _STATUS = None  # the worker's queue of status lines for the parent's progress d
 def _init_worker(context: Context, status=None) -> None:
     global _CONTEXT, _STATUS
     _CONTEXT, _STATUS = context, status
-    os.environ.setdefault("OMP_NUM_THREADS", "1")
+    start_worker()
 
 
 def _say(text: str) -> None:
