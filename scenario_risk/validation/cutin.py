@@ -35,15 +35,19 @@ from scenario_risk.assessor import SCENARIO_ADAPTIVE, Adaptive, RiskWarning
 from scenario_risk.data import SyntheticWorld
 
 
-def crude_collisions(density, n: int, seed: int = 99, chunk: int = 1_000_000) -> tuple[np.ndarray, float]:
-    """The colliding parameter vectors among n valid draws from the density, and log Z_p (its acceptance rate)."""
+def crude_collisions(density, n: int, seed: int = 99, chunk: int = 1_000_000, scenario: str = "cut-in",
+                     driver: str = "fsm") -> tuple[np.ndarray, float]:
+    """The colliding parameter vectors among n valid draws from the density (rows of `scenario`, the built-in
+    `driver`), and log Z_p (its acceptance rate)."""
     import envs
+    from envs.scenarios import get_scenario
     from scenario_risk.sampling import sample_valid
 
+    spec = get_scenario(scenario)
     rng, hits, tries = np.random.default_rng(seed), [], 0
     for start in range(0, n, chunk):
-        X, t = sample_valid(density, min(chunk, n - start), rng, envs.is_valid)
-        hits.append(X[envs.rollout(X, controller="fsm")["collision"]])
+        X, t = sample_valid(density, min(chunk, n - start), rng, spec.is_valid)
+        hits.append(X[envs.rollout(X, controller=driver, scenario=scenario)["collision"]])
         tries += t
     return np.concatenate(hits), math.log(n / tries)
 

@@ -23,28 +23,16 @@ from dataclasses import replace
 import numpy as np
 import pandas as pd
 
-import envs
 from envs.scenarios import get_scenario
 from scenario_risk import Assessor
 from scenario_risk.assessor import Adaptive, RiskWarning
 from scenario_risk.data import world as world_of
-from scenario_risk.sampling import sample_valid
+from scenario_risk.validation.cutin import crude_collisions
 
 OPTIONS = {  # the adaptive options a run starts from; proposal replaced
     "scenario": "the Assessor's for a built-in scenario (SCENARIO_ADAPTIVE: edge coordinates, 0.15 to p)",
     "user": "Adaptive(), the Assessor's for a user's simulator (x units, 0.05 to p)",
 }
-
-
-def reference_collisions(world, scenario: str, driver: str, n: int, seed: int, chunk: int = 1_000_000):
-    """The colliding rows among n valid draws of the world, and log Z_p (its valid share)."""
-    spec = get_scenario(scenario)
-    rng, hits, tries = np.random.default_rng(seed), [], 0
-    for start in range(0, n, chunk):
-        X, t = sample_valid(world, min(chunk, n - start), rng, spec.is_valid)
-        hits.append(X[envs.rollout(X, controller=driver, scenario=scenario)["collision"]])
-        tries += t
-    return np.concatenate(hits), math.log(n / tries)
 
 
 def seeds_of(text: str) -> list[int]:
@@ -64,7 +52,7 @@ def main(argv: list[str] | None = None) -> int:
     args = ap.parse_args(argv)
     world = world_of(args.scenario)
     names = get_scenario(args.scenario).param_names
-    Xc, log_zp = reference_collisions(world, args.scenario, args.driver, args.reference_runs, seed=123)
+    Xc, log_zp = crude_collisions(world, args.reference_runs, seed=123, scenario=args.scenario, driver=args.driver)
     P = world.true_probability_of(args.driver)  # the stored truth (crude MC, relative SE 0.3-0.6 %)
     print(f"{args.scenario}, {args.driver}: {len(Xc)} reference collisions from {args.reference_runs} crude runs of "
           f"the world (P = {len(Xc) / args.reference_runs:.4e}; stored {P:.4e}, used below)")

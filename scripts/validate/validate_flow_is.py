@@ -31,10 +31,10 @@ import sys
 import time
 import warnings
 
+from dataclasses import replace
+
 import numpy as np
 import pandas as pd
-
-from dataclasses import replace
 
 from scenario_risk.assessor import Adaptive, Assessor, RiskWarning
 from scenario_risk.data import world
@@ -61,6 +61,12 @@ def scenario_task(name: str, driver: str) -> tuple[str, int, float]:
     return name, len(w.names), float(w.true_probability_of(driver))
 
 
+def options_label(problem: str, user_options: bool) -> str:
+    """The CSV's name of the adaptive options a run starts from: the Assessor's defaults for the problem
+    (Adaptive() for the corner, SCENARIO_ADAPTIVE for a built-in scenario), or Adaptive() with user_options."""
+    return "Adaptive()" if problem == "corner" or user_options else "SCENARIO_ADAPTIVE"
+
+
 def run_one(problem: str, d: int, proposal: str, p: float, seed: int, rel_error: float,
             max_simulations: int | None = None, driver: str | None = None, user_options: bool = False) -> dict:
     """One estimate with the given proposal (at most max_simulations): its row. problem 'corner': the Gaussian
@@ -76,11 +82,11 @@ def run_one(problem: str, d: int, proposal: str, p: float, seed: int, rel_error:
         truth_se = float(density.true_std_error_of(driver))
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", RiskWarning)
-        base = Adaptive() if user_options else assessor.default_options
+        options = options_label(problem, user_options)
+        base = Adaptive() if options == "Adaptive()" else assessor.default_options
         est = assessor.estimate(density, seed=seed, rel_error=rel_error, options=replace(base, proposal=proposal),
                                 max_simulations=max_simulations)
     lo, hi = est.ci
-    options = "Adaptive()" if base == Adaptive() else "SCENARIO_ADAPTIVE"
     return {"problem": problem, "driver": driver or "", "d": d, "proposal": proposal, "options": options, "P": p,
             "P_std_error": truth_se,
             "seed": seed, "estimate": est.probability,
@@ -203,7 +209,7 @@ def main(argv: list[str] | None = None) -> int:
             break
         for problem, d, p in tasks:
             for proposal in args.proposal:
-                options = "Adaptive()" if problem == "corner" or args.user_options else "SCENARIO_ADAPTIVE"
+                options = options_label(problem, args.user_options)
                 if (problem, d, proposal, options, p, seed) in done:
                     continue
                 row = run_one(problem, d, proposal, p, seed, args.rel_error, args.max_simulations,
