@@ -104,10 +104,12 @@ def test_oracle_agrees_with_env_and_check_values(env, rng):
         np.testing.assert_allclose(info["impact_speed"], ref["impact_speed"], rtol=1e-9, atol=1e-12)
 
 
-def test_early_termination_and_highway_env_collisions_agree_with_full_runs(rng):
-    """On 1000 random cut-ins: early termination never changes an outcome, and highway-env's rectangle test
-    (look-ahead switched off) reports exactly the spec's box overlap on every step of every full run."""
-    X = random_cutins(rng, 1000)
+@pytest.mark.parametrize("n", [250, pytest.param(1000, marks=pytest.mark.slow)])
+def test_early_termination_and_highway_env_collisions_agree_with_full_runs(rng, n):
+    """On n random cut-ins (250 in the default suite, 1000 in the slow one): early termination never changes an
+    outcome, and highway-env's rectangle test (look-ahead switched off) reports exactly the spec's box overlap on
+    every step of every full run."""
+    X = random_cutins(rng, n)
     early = gymnasium.make("scenario_risk/CutIn-v0")
     full = gymnasium.make("scenario_risk/CutIn-v0", early_termination=False)
     collisions = 0
@@ -119,7 +121,7 @@ def test_early_termination_and_highway_env_collisions_agree_with_full_runs(rng):
         for x_e, x_c, y_c, info in steps:
             assert info["crashed"] == spec_oracle.overlap(x_e, x_c, y_c)
         collisions += b["collision"]
-    assert 50 < collisions < 950  # the set mixes collisions and misses
+    assert 0.05 * n < collisions < 0.95 * n  # the set mixes collisions and misses
 
 
 def test_check_env_passes():

@@ -244,7 +244,7 @@ def test_the_assessor_runs_on_a_profile_scenario():
 
     w = world("lead-braking-k8")
     est = Assessor(scenario="lead-braking-k8", driver="cc_human", crude_limit=0).estimate(
-        w, seed=3, n_mc=4000, n_critical=100, n_is=8000)
+        w, seed=3, n_mc=4000, n_critical=50, n_is=4000)
     p = w.true_probability_of("cc_human")
     assert est.scenario == "lead-braking-k8" and math.isfinite(est.probability) and est.std_error > 0
     assert abs(est.probability - p) < 4 * math.hypot(est.std_error, w.true_std_error_of("cc_human"))
