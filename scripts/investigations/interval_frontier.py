@@ -7,10 +7,11 @@ effective count k_eff = n_eff P, n_eff = P (1 - P) / se^2:
 
 - cp: Clopper-Pearson, Beta(k, n_eff - k + 1) and Beta(k + 1, n_eff - k) quantiles (the default; the script checks
   that it reproduces the saved bounds),
-- midp: Lancaster's mid-p, the bounds where the mean of the two Clopper-Pearson tail functions is 2.5 % / 97.5 %,
+- w=0.9, w=0.75, midp: the bounds where P(K > k) + w P(K = k) (lower) and P(K < k) + w P(K = k) (upper) are
+  2.5 %, the tails continued to real k by the incomplete beta; w = 1 is Clopper-Pearson, w = 1/2 Lancaster's mid-p,
 - jeffreys: Beta(k + 1/2, n_eff - k + 1/2) quantiles (lower bound 0 where P = 0),
 
-and the empirical count k of n under the same three rules (exact coverage over k's binomial law as well). Design
+and the empirical count k of n under cp, midp and jeffreys (exact coverage over k's binomial law as well). Design
 data only: run it on validate_world CSVs of data-set seeds below 1000.
 
     python scripts/investigations/interval_frontier.py FILE.csv [FILE.csv ...]
@@ -19,6 +20,7 @@ data only: run it on validate_world CSVs of data-set seeds below 1000.
 from __future__ import annotations
 
 import argparse
+import math
 import sys
 
 import numpy as np
@@ -41,17 +43,33 @@ def cp(k: float, n: float) -> tuple[float, float]:
     return low, high
 
 
-def midp(k: float, n: float) -> tuple[float, float]:
-    def mid(p: float) -> float:
-        a, b = _tails(p, k, n)
-        return 0.5 * (a + b)
+def weighted_p(w: float):
+    """The interval whose bounds put the tail P(K > k) + w P(K = k) (lower) and P(K < k) + w P(K = k) (upper) at
+    2.5 %: w = 1 is Clopper-Pearson, w = 1/2 Lancaster's mid-p."""
 
-    lo_cp, hi_cp = cp(k, n)
-    low = 0.0 if k <= 0 else optimize.brentq(lambda p: mid(p) - A / 2, lo_cp, min(hi_cp, 1.0), xtol=1e-300,
-                                              rtol=1e-12)
-    high = 1.0 if k >= n else optimize.brentq(lambda p: mid(p) - (1 - A / 2), max(lo_cp, 1e-300), hi_cp,
-                                              xtol=1e-300, rtol=1e-12)
-    return low, high
+    def rule(k: float, n: float) -> tuple[float, float]:
+        def lower_tail(p: float) -> float:
+            ge_k, ge_k1 = _tails(p, k, n)
+            return w * ge_k + (1 - w) * ge_k1
+
+        def upper_tail(p: float) -> float:  # 1 - (P(K < k) + w P(K = k))
+            ge_k, ge_k1 = _tails(p, k, n)
+            return (1 - w) * ge_k + w * ge_k1
+
+        lo_cp, hi_cp = cp(k, n)
+        if w == 1:
+            return lo_cp, hi_cp
+        low, high = 0.0, 1.0
+        # the roots lie inside the Clopper-Pearson bounds, found in log p (they span many decades); where k is so
+        # small that the beta law's mass sits below the smallest double, the lower one is 0 to the last bit
+        a, b = math.log(max(lo_cp, 1e-300)), math.log(hi_cp)
+        if k > 0 and lower_tail(lo_cp) < A / 2:
+            low = math.exp(optimize.brentq(lambda t: lower_tail(math.exp(t)) - A / 2, a, b, xtol=1e-12))
+        if k < n:
+            high = math.exp(optimize.brentq(lambda t: upper_tail(math.exp(t)) - (1 - A / 2), a, b, xtol=1e-12))
+        return low, high
+
+    return rule
 
 
 def jeffreys(k: float, n: float) -> tuple[float, float]:
@@ -60,7 +78,8 @@ def jeffreys(k: float, n: float) -> tuple[float, float]:
     return low, high
 
 
-RULES = {"cp": cp, "midp": midp, "jeffreys": jeffreys}
+RULES = {"cp": cp, "w=0.9": weighted_p(0.9), "w=0.75": weighted_p(0.75), "midp": weighted_p(0.5), "jeffreys": jeffreys}
+EMPIRICAL_RULES = ("cp", "midp", "jeffreys")
 
 
 def effective(p: float, se: float, n: int) -> tuple[float, float]:
@@ -85,33 +104,55 @@ def main(argv: list[str] | None = None) -> int:
     print(f"python scripts/investigations/interval_frontier.py {' '.join(argv if argv is not None else sys.argv[1:])}")
     df = pd.concat([pd.read_csv(f) for f in args.csv], ignore_index=True)
     worst = 0.0
-    lines = []
+    smoothed, empirical = [], []
     for (src, drv, n), g in df.groupby(["scenario", "driver", "n_data"], sort=False):
         truth = float(g["truth"].iloc[0])
         sm = g[g["estimator"] == "smoothed"]
-        emp = g[g["estimator"] == "empirical"]
-        cells = [f"{src:18s} {drv:9s} {n:5d} nP {n * truth:7.3g} sets {len(sm):4d}"]
+        row = {"source": src, "driver": drv, "n": n, "n P": n * truth, "sets": len(sm)}
+        erow = dict(row)
         for name, rule in RULES.items():
-            bounds = [rule(*effective(p, se, n)) for p, se in zip(sm["p"], sm["se"].fillna(0.0))]
-            lo = np.array([b[0] for b in bounds])
-            hi = np.array([b[1] for b in bounds])
+            bounds = np.array([rule(*effective(p, se, n)) for p, se in zip(sm["p"], sm["se"].fillna(0.0))])
+            lo, hi = bounds[:, 0], bounds[:, 1]
             if name == "cp":
-                worst = max(worst, float(np.max(np.abs(lo - sm["lo"]) / np.maximum(sm["hi"], 1e-300))),
+                worst = max(worst, float(np.max(np.abs(lo - sm["lo"]) / sm["hi"])),
                             float(np.max(np.abs(hi - sm["hi"]) / sm["hi"])))
-            cov = 100 * np.mean((lo <= truth) & (truth <= hi))
             with np.errstate(divide="ignore"):
-                width = np.median(np.log(hi / lo))
-            cells.append(f"{name} {cov:5.1f} % w {width:5.2f}")
-        k = np.rint(emp["p"].to_numpy() * n)
-        for name, rule in RULES.items():
-            bounds = [rule(float(kk), n) for kk in k]
-            cov = 100 * np.mean([lo <= truth <= hi for lo, hi in bounds])
-            cells.append(f"| emp {name} {cov:5.1f} % (exact {100 * exact_count_coverage(rule, int(n), truth):5.1f})")
-        lines.append("  ".join(cells))
-    print("smoothed estimate under each rule at its effective count: coverage of the true P, median log-width;")
-    print("then the empirical count k of n under each rule: coverage on these sets and exact over k's law")
-    print("\n".join(lines))
+                width = float(np.median(np.log(hi / lo)))
+            row[f"{name} %"] = 100 * float(np.mean((lo <= truth) & (truth <= hi)))
+            row[f"{name} width"] = width
+        k = np.rint(g.loc[g["estimator"] == "empirical", "p"].to_numpy() * n)
+        for name in EMPIRICAL_RULES:
+            rule = RULES[name]
+            erow[f"{name} %"] = 100 * float(np.mean([lo <= truth <= hi for lo, hi in (rule(float(kk), n) for kk in k)]))
+            erow[f"{name} exact %"] = 100 * exact_count_coverage(rule, int(n), truth)
+        smoothed.append(row)
+        empirical.append(erow)
+    sm_table, emp_table = pd.DataFrame(smoothed), pd.DataFrame(empirical)
+    fmt = {"float_format": lambda v: f"{v:.3g}", "index": False}
+    print("The smoothed estimate under each rule at its effective count: coverage of the true P (%) and the median")
+    print("log-width ln(high / low) of its interval")
+    print(sm_table.to_string(**fmt))
+    print()
+    print("Per rule, over the rows: how many lie outside 93-98 %, the lowest and highest coverage, and the median")
+    print("log-width relative to Clopper-Pearson's (median over the rows with finite widths)")
+    finite = np.isfinite(sm_table["cp width"])
+    for name in RULES:
+        cov = sm_table[f"{name} %"]
+        rel = (sm_table.loc[finite, f"{name} width"] / sm_table.loc[finite, "cp width"]).median()
+        print(f"  {name:9s} outside 93-98 %: {int(((cov < 93) | (cov > 98)).sum()):2d} of {len(cov)}   "
+              f"min {cov.min():5.1f} %   max {cov.max():5.1f} %   width / cp {rel:.3f}")
+    print()
+    print("The empirical count k of n under each rule: coverage on these sets, and exact over k's binomial law")
+    print(emp_table.to_string(**fmt))
     print(f"cp reproduces the saved smoothed bounds to a relative {worst:.1e}")
+    print()
+    print("An interval whose coverage is exactly c on every row lands inside 93-98 % on a row of N data sets with the")
+    print("binomial probability below, and on all R rows at once with its R-th power:")
+    for c in (0.95, 0.955, 0.96):
+        for sets in (100, 200):
+            inside = float(stats.binom.cdf(math.floor(0.98 * sets), sets, c) - stats.binom.cdf(math.ceil(0.93 * sets) - 1, sets, c))
+            print(f"  c {100 * c:4.1f} %, N {sets}: one row {inside:.3f}; all of R = 20 rows {inside**20:.3f}, "
+                  f"R = 36 rows {inside**36:.4f}")
     return 0
 
 
