@@ -44,11 +44,15 @@ def test_a_flow_proposal_needs_enough_runs():
     assert not flow_components(q) and isinstance(q.components[0], KDE)
 
 
-@pytest.mark.parametrize("d", [4, pytest.param(20, marks=pytest.mark.slow)])  # d = 20: its kernels compile once
-def test_flow_proposal_estimate_holds_the_exact_probability(d):
+# d = 20 (its kernels compile once) with 40 000 IS runs: since the loop trainer fits every flow above d = 4 (session
+# 12), the default 10 000 give heavy-tailed weights here (Pareto k-hat 0.77-1.11 on seeds 3-6, measured in session 13;
+# the interval held the truth on all four), an answer rightly not vouched for; with 40 000, k-hat 0.50-0.55 on seeds
+# 3-5
+@pytest.mark.parametrize("d, n_is", [(4, 10_000), pytest.param(20, 40_000, marks=pytest.mark.slow)])
+def test_flow_proposal_estimate_holds_the_exact_probability(d, n_is):
     # the oracle: the Gaussian corner's closed-form P; the flow takes the final density's KDE share
     problem = Problem("corner", 1e-3, gaussian_exposure(d))
-    est = quiet_estimate(problem, method="adaptive", seed=3, options=Adaptive(proposal="flow"))
+    est = quiet_estimate(problem, method="adaptive", seed=3, n_is=n_is, options=Adaptive(proposal="flow"))
     q = est.importance_density
     assert len(flow_components(q)) == 1 and flow_components(q)[0].d_ == d
     assert est.reliable and est.ci[0] <= 1e-3 <= est.ci[1], (est.probability, est.ci)
