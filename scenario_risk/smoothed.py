@@ -93,17 +93,24 @@ class SmoothedEstimate:
         }
 
 
-def effective_binomial_interval(p: float, se: float, n: int, level: float = 0.95) -> tuple[float, float]:
-    """Clopper-Pearson at the effective sample size n_eff = p (1 - p) / se^2, k_eff = n_eff p.
+def effective_count(p: float, se: float, n: int) -> tuple[float, float]:
+    """(k_eff, n_eff): the binomial count and size whose proportion is p with standard error se, n_eff = p (1 - p) /
+    se^2, k_eff = n_eff p (Korn & Graubard 1998, without their cap n_eff <= n: the smoothed estimate's variance is
+    below the binomial one, which is its point). n stands where se is 0 or p is 0 or 1."""
+    if not p > 0:
+        return 0.0, float(n)
+    n_eff = float(n) if not se > 0 or p >= 1 else max(1.0, p * (1 - p) / se**2)
+    return n_eff * min(p, 1.0), n_eff
 
-    For a mean of n independent values with standard error se (Korn & Graubard 1998, without their cap n_eff <= n:
-    the smoothed estimate's variance is below the binomial one, which is its point); with se equal to the binomial
-    one it is the exact interval of k = n p hits in n. n is used only where se is 0 (p = 0: the zero-hits bound)."""
+
+def effective_binomial_interval(p: float, se: float, n: int, level: float = 0.95) -> tuple[float, float]:
+    """Clopper-Pearson at the effective count (`effective_count`) of a mean of n independent values with standard
+    error se; with se equal to the binomial one it is the exact interval of k = n p hits in n. p = 0: the zero-hits
+    bound of n."""
     a = 1.0 - level
     if not p > 0:
         return 0.0, sampling.zero_hits_upper(n, 1 - a / 2)
-    n_eff = float(n) if not se > 0 or p >= 1 else max(1.0, p * (1 - p) / se**2)
-    k = n_eff * min(p, 1.0)
+    k, n_eff = effective_count(p, se, n)
     low = float(special.betaincinv(k, n_eff - k + 1, a / 2)) if k > 0 else 0.0
     high = float(special.betaincinv(k + 1, n_eff - k, 1 - a / 2)) if k < n_eff else 1.0
     return low, high

@@ -10,6 +10,7 @@ import warnings
 import numpy as np
 import pandas as pd
 import pytest
+from helpers.scripts import load_script
 
 from scenario_risk.assessor import Adaptive, Assessor, RiskWarning
 from scenario_risk.density import KDE, NormalizingFlow
@@ -150,24 +151,13 @@ def test_assess_refuses_a_bad_proposal(argv, words, capsys):
 # --- the validation script (scripts/validate/validate_flow_is.py): the corner and a scenario's stored truth ---------
 
 
-def _validation_script():
-    import importlib.util
-    from pathlib import Path
-
-    path = Path(__file__).resolve().parents[1] / "scripts" / "validate" / "validate_flow_is.py"
-    spec = importlib.util.spec_from_file_location("validate_flow_is", path)
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
-
-
 def test_the_validation_script_runs_a_scenario_against_its_stored_truth(tmp_path, capsys):
     # a corner and lead braking (d = 4) under its world, the KDE proposal, one seed: the scenario row's truth is the
     # world's stored P, its options the Assessor's for a built-in scenario (as `assess --proposal` runs it; the
     # script ran Adaptive() there until session 12), the corner's Adaptive(); a rerun on the same CSV runs nothing
     from scenario_risk.data import world
 
-    script, csv = _validation_script(), tmp_path / "runs.csv"
+    script, csv = load_script("validate/validate_flow_is.py"), tmp_path / "runs.csv"
     argv = ["--seeds", "1", "--first-seed", "0", "--corners", "4:1e-3", "--scenario", "lead-braking",
             "--proposal", "kde", "--csv", str(csv)]
     assert script.main(argv) == 0
@@ -188,7 +178,7 @@ def test_the_validation_script_runs_a_scenario_against_its_stored_truth(tmp_path
 def test_the_validation_script_reads_runs_from_before_the_scenario_mode(tmp_path, capsys):
     # a CSV without the 'problem' and 'options' columns (the corner's runs before --scenario) is summarised as the
     # corner's, run with Adaptive()
-    script, csv = _validation_script(), tmp_path / "old.csv"
+    script, csv = load_script("validate/validate_flow_is.py"), tmp_path / "old.csv"
     cols = dict(d=4, proposal="kde", P=1e-3, estimate=[1.0e-3, 1.1e-3], std_error=5e-5, covered=True, reliable=True,
                 target_met=True, target=0.1, rel_half_width=0.09, n_simulations=15_000, n_final=1000,
                 max_simulations=10**7, seconds=1.0, seed=[0, 1])

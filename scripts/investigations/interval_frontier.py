@@ -27,6 +27,8 @@ import numpy as np
 import pandas as pd
 from scipy import optimize, special, stats
 
+from scenario_risk.smoothed import effective_count
+
 A = 0.05
 
 
@@ -82,14 +84,6 @@ RULES = {"cp": cp, "w=0.9": weighted_p(0.9), "w=0.75": weighted_p(0.75), "midp":
 EMPIRICAL_RULES = ("cp", "midp", "jeffreys")
 
 
-def effective(p: float, se: float, n: int) -> tuple[float, float]:
-    """(k_eff, n_eff) as scenario_risk.smoothed.effective_binomial_interval takes them."""
-    if not p > 0:
-        return 0.0, float(n)
-    n_eff = float(n) if not se > 0 or p >= 1 else max(1.0, p * (1 - p) / se**2)
-    return n_eff * min(p, 1.0), n_eff
-
-
 def exact_count_coverage(rule, n: int, p: float) -> float:
     ks = np.arange(0, n + 1)
     mass = stats.binom.pmf(ks, n, p)
@@ -111,7 +105,7 @@ def main(argv: list[str] | None = None) -> int:
         row = {"source": src, "driver": drv, "n": n, "n P": n * truth, "sets": len(sm)}
         erow = dict(row)
         for name, rule in RULES.items():
-            bounds = np.array([rule(*effective(p, se, n)) for p, se in zip(sm["p"], sm["se"].fillna(0.0))])
+            bounds = np.array([rule(*effective_count(p, se, n)) for p, se in zip(sm["p"], sm["se"].fillna(0.0))])
             lo, hi = bounds[:, 0], bounds[:, 1]
             if name == "cp":
                 worst = max(worst, float(np.max(np.abs(lo - sm["lo"]) / sm["hi"])),
