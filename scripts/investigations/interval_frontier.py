@@ -82,6 +82,7 @@ def jeffreys(k: float, n: float) -> tuple[float, float]:
 
 RULES = {"cp": cp, "w=0.9": weighted_p(0.9), "w=0.75": weighted_p(0.75), "midp": weighted_p(0.5), "jeffreys": jeffreys}
 EMPIRICAL_RULES = ("cp", "midp", "jeffreys")
+NEEDED = {"scenario", "driver", "n_data", "truth", "estimator", "p", "lo", "hi", "se"}  # validate_world's columns
 
 
 def exact_count_coverage(rule, n: int, p: float) -> float:
@@ -96,7 +97,16 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("csv", nargs="+")
     args = ap.parse_args(argv)
     print(f"python scripts/investigations/interval_frontier.py {' '.join(argv if argv is not None else sys.argv[1:])}")
-    df = pd.concat([pd.read_csv(f) for f in args.csv], ignore_index=True)
+    frames = []
+    for f in args.csv:
+        try:
+            frames.append(pd.read_csv(f))
+        except (OSError, ValueError) as err:
+            ap.error(f"cannot read {f}: {err}")
+        missing = NEEDED - set(frames[-1].columns)
+        if missing:
+            ap.error(f"{f} is not a validate_world CSV: no column {', '.join(sorted(missing))}")
+    df = pd.concat(frames, ignore_index=True)
     worst = 0.0
     smoothed, empirical = [], []
     for (src, drv, n), g in df.groupby(["scenario", "driver", "n_data"], sort=False):

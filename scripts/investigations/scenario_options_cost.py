@@ -44,9 +44,14 @@ def main(argv: list[str] | None = None) -> int:
     print(f"python scripts/investigations/scenario_options_cost.py {' '.join(argv if argv is not None else sys.argv[1:])}",
           flush=True)
     assert Adaptive(**VARIANTS["SCENARIO_ADAPTIVE (both)"]) == SCENARIO_ADAPTIVE  # the variant is the default
-    w = world(args.scenario)
-    truth = float(w.true_probability_of(args.driver))
-    assessor = Assessor(scenario=args.scenario, driver=args.driver, crude_limit=0)
+    if args.seeds < 1 or not 0 < args.rel_error < 1:
+        ap.error(f"--seeds must be >= 1 and --rel-error in (0, 1), got {args.seeds} and {args.rel_error}")
+    try:
+        w = world(args.scenario)
+        truth = float(w.true_probability_of(args.driver))
+        assessor = Assessor(scenario=args.scenario, driver=args.driver, crude_limit=0)
+    except ValueError as err:
+        ap.error(str(err))
     rows = []
     t0 = time.perf_counter()
     for name, kw in VARIANTS.items():
